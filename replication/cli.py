@@ -1,0 +1,55 @@
+"""Command-line interface: ``replication <command> ...`` (also ``python -m replication``).
+
+Every command module exposes ``register(subparsers)``, which adds its parser and sets
+``func``. User errors (:class:`UserError` and :class:`~replication.config.ConfigError`) print one
+line ``replication: error: ...`` to stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .config import ConfigError
+
+#: Modules that contribute subcommands, in help order.
+COMMAND_MODULES = ["replication.commands.train"]
+
+
+class UserError(Exception):
+    """A problem with the user's input; reported as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line instead of usage + message
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = _Parser(prog="replication", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"replication {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ConfigError) as exc:
+        sys.stderr.write(f"replication: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("replication: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``replication`` CLI, one module each (see :mod:`replication.cli`)."""

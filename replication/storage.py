@@ -1,0 +1,50 @@
+"""Atomic file output: write under a temporary name in the target folder, rename when complete.
+
+An interrupted writer (exception, Ctrl-C, SIGKILL) never leaves a file at the final path; a
+leftover ``.<name>.tmp-*`` file may remain and is ignored by every reader.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+
+class OutputExistsError(FileExistsError):
+    pass
+
+
+def check_writable(path: str | Path, force: bool) -> Path:
+    """Refuse to overwrite an existing output unless ``force``; return the path."""
+    p = Path(path)
+    if p.exists() and not force:
+        raise OutputExistsError(f"{p} already exists (use --force to replace it)")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path):
+    """Yield a temporary path next to ``path``; on success it is renamed to ``path``."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.tmp-", dir=p.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "wb"):
+    """Open a temporary file for writing; it becomes ``path`` only if the block succeeds."""
+    with atomic_path(path) as tmp:
+        with open(tmp, mode) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
