@@ -1,0 +1,201 @@
+"""Plotting functions, one per figure. Each takes data (arrays / DataFrames), returns a Figure,
+and neither trains nor reads files; notebooks load data, call one of these and save.
+
+| function                 | paper figure |
+|--------------------------|--------------|
+| ``fig2_trajectory``      | Fig. 2: greedy trajectory coloured by slot, eave path in an inset |
+| ``fig2_paths``           | Fig. 2 on several eave paths (one path is an anecdote) |
+| ``fig3_episode_rewards`` | Fig. 3: mean episodic reward per 1000 episodes vs episodes, per α |
+| ``fig4_secrecy_rate``    | Fig. 4: average secrecy rate per 1000 episodes, and of the greedy policy |
+| ``calibration_heatmap``  | (ours) the ζ, η, q0 sweep of D3-D5 |
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+ALPHA_COLORS = {0.01: "tab:green", 0.1: "tab:orange", 0.3: "tab:blue"}
+
+
+def save(fig, out_dir: str | Path, name: str) -> list[Path]:
+    """Write ``name.png`` (150 dpi) and ``name.pdf`` into out_dir; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{name}.png", out / f"{name}.pdf"]
+    fig.savefig(paths[0], dpi=150, bbox_inches="tight")
+    fig.savefig(paths[1], bbox_inches="tight", metadata={"CreationDate": None})
+    return paths
+
+
+def _colored_path(ax, x, y, cmap="viridis", lw=2.0, norm=None):
+    pts = np.column_stack([x, y]).reshape(-1, 1, 2)
+    segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
+    t = np.arange(1, len(x) + 1)
+    norm = norm or plt.Normalize(1, len(x))
+    lc = LineCollection(segs, cmap=cmap, norm=norm, linewidths=lw)
+    lc.set_array(t[:-1])
+    ax.add_collection(lc)
+    sc = ax.scatter(x, y, c=t, cmap=cmap, norm=norm, s=14, zorder=3, edgecolors="none")
+    return sc
+
+
+def _plane(ax, scenario):
+    half = scenario.plane_size_m / 2
+    ax.set_xlim(-half - 3, half + 3)
+    ax.set_ylim(-half - 3, half + 3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.plot(0, 0, marker="^", ms=11, color="k", ls="none", label="GU", zorder=4)
+    ax.plot(*scenario.uav_start_m, marker="o", ms=9, mfc="none", mec="tab:red", mew=2, ls="none",
+            label="start", zorder=4)
+    ax.plot(*scenario.landing_m, marker="*", ms=14, color="tab:red", ls="none", label="landing",
+            zorder=4)
+    e = (scenario.eave_points - 1) * scenario.eave_spacing_m / 2
+    ax.add_patch(plt.Rectangle((-e, -e), 2 * e, 2 * e, fill=False, ls="--", lw=1, ec="tab:gray",
+                               label="eave area"))
+
+
+def fig2_trajectory(uav_x, uav_y, eave_x, eave_y, scenario, *, title: str | None = None,
+                    ax=None):
+    """Fig. 2: one greedy flight (uav_x/uav_y (N,) metres) coloured by slot, with the eave's
+    walk (eave_x/eave_y (N,)) in a smaller inset axes on its own area."""
+    own = ax is None
+    fig, ax = (plt.subplots(figsize=(6.4, 5.6)) if own else (ax.figure, ax))
+    _plane(ax, scenario)
+    n = len(uav_x)
+    norm = plt.Normalize(1, n)
+    sc = _colored_path(ax, uav_x, uav_y, norm=norm)
+    if own:
+        fig.colorbar(sc, ax=ax, label="time slot t", shrink=0.85)
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    e = (scenario.eave_points - 1) * scenario.eave_spacing_m / 2
+    ins = ax.inset_axes([0.66, 0.03, 0.32, 0.32])
+    jitter = np.linspace(-0.6, 0.6, n)  # separate revisits of the same point a little
+    _colored_path(ins, np.asarray(eave_x) + jitter, np.asarray(eave_y) - jitter, cmap="plasma",
+                  lw=1.0, norm=norm)
+    ins.plot(0, 0, marker="^", color="k", ms=6)
+    ins.set_xlim(-e - 2, e + 2)
+    ins.set_ylim(-e - 2, e + 2)
+    ins.set_xticks([-e, 0, e])
+    ins.set_yticks([-e, 0, e])
+    ins.tick_params(labelsize=6)
+    ins.set_title("eave walk", fontsize=7)
+    ins.set_aspect("equal")
+    ax.set_title(title or "Greedy UAV trajectory", fontsize=10)
+    return fig
+
+
+def fig2_paths(uav_x, uav_y, eave_x, eave_y, scenario, *, k: int = 6, landed=None,
+               landing_slot=None, suptitle: str | None = None):
+    """The greedy flight on the first ``k`` eave paths (arrays (P, N)), small multiples."""
+    k = min(k, len(uav_x))
+    cols = 3
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.0 * rows), squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= k:
+            ax.set_visible(False)
+            continue
+        t = f"path {i}"
+        if landed is not None:
+            t += f": landed at t={int(landing_slot[i])}" if landed[i] else ": did not land"
+        fig2_trajectory(uav_x[i], uav_y[i], eave_x[i], eave_y[i], scenario, title=t, ax=ax)
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    return fig
+
+
+def _band_plot(ax, curves: pd.DataFrame, value: str, x: str = "episode"):
+    """Mean over seeds with a 95 % bootstrap band, one line per α. ``curves`` has columns
+    alpha, seed, ``x`` and ``value``."""
+    from .analysis import bootstrap_band
+
+    for alpha, g in curves.groupby("alpha"):
+        m = g.pivot(index="seed", columns=x, values=value)
+        mean, lo, hi = bootstrap_band(m.to_numpy())
+        xs = m.columns.to_numpy()
+        c = ALPHA_COLORS.get(round(float(alpha), 6))
+        ax.plot(xs, mean, color=c, lw=1.3, label=f"α = {alpha:g} ({len(m)} seeds)")
+        ax.fill_between(xs, lo, hi, color=c, alpha=0.25, lw=0)
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(fontsize=8)
+
+
+def fig3_episode_rewards(curves: pd.DataFrame):
+    """Fig. 3: mean episodic reward per 1000-episode block vs training episodes, per α, with a
+    95 % bootstrap band over seeds. ``curves``: columns alpha, seed, episode (block end), return."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    _band_plot(ax, curves, "return")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("mean episodic reward (per 1000 episodes)")
+    ax.set_title("Fig. 3: episodic reward vs training episodes", fontsize=10)
+    return fig
+
+
+def fig4_secrecy_rate(curves: pd.DataFrame, greedy: pd.DataFrame | None = None):
+    """Fig. 4: average secrecy rate (Eq. (8)) per 1000-episode block during training, and, if
+    given, of the greedy policy at each evaluation point (``greedy``: alpha, seed, episode,
+    avg_secrecy_rate averaged over the evaluation paths)."""
+    n = 1 if greedy is None else 2
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4.2), squeeze=False)
+    ax = axes[0, 0]
+    _band_plot(ax, curves, "avg_secrecy_rate")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("average secrecy rate [bit/s/Hz]")
+    ax.set_title("Fig. 4: training episodes (ξ-greedy), per 1000 episodes", fontsize=10)
+    if greedy is not None:
+        ax = axes[0, 1]
+        _band_plot(ax, greedy, "avg_secrecy_rate")
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel("average secrecy rate [bit/s/Hz]")
+        ax.set_title("greedy policy on the fixed evaluation paths", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def calibration_heatmap(agg: pd.DataFrame, chosen: dict | None = None,
+                        metrics=("behaviour", "greedy_landing_rate", "greedy_landing_slot",
+                                 "greedy_secrecy")):
+    """Heatmaps of the calibration sweep (D3-D5): one row per q0, one column per metric, axes
+    ζ (x) and η (y); the chosen setting is outlined."""
+    labels = {"behaviour": "Fig. 2 behaviour (fraction of paths)",
+              "greedy_landing_rate": "greedy landing rate",
+              "greedy_landing_slot": "mean landing slot",
+              "greedy_secrecy": "greedy avg secrecy [bit/s/Hz]"}
+    q0s = sorted(agg["q0"].unique())
+    fig, axes = plt.subplots(len(q0s), len(metrics), figsize=(4.0 * len(metrics), 3.3 * len(q0s)),
+                             squeeze=False)
+    for i, q0 in enumerate(q0s):
+        sub = agg[agg["q0"] == q0]
+        for j, m in enumerate(metrics):
+            ax = axes[i, j]
+            piv = sub.pivot(index="eta", columns="zeta", values=m).sort_index()
+            im = ax.imshow(piv.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(piv.shape[1]), [f"{v:g}" for v in piv.columns], fontsize=7,
+                          rotation=45)
+            ax.set_yticks(range(piv.shape[0]), [f"{v:g}" for v in piv.index], fontsize=7)
+            for (r, c), v in np.ndenumerate(piv.to_numpy()):
+                if np.isfinite(v):
+                    ax.text(c, r, f"{v:.2f}" if abs(v) < 10 else f"{v:.0f}", ha="center",
+                            va="center", fontsize=5.5, color="w")
+            if chosen is not None and chosen["q0"] == q0:
+                c = list(piv.columns).index(chosen["zeta"])
+                r = list(piv.index).index(chosen["eta"])
+                ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec="red", lw=2))
+            ax.set_xlabel("ζ")
+            ax.set_ylabel("η")
+            ax.set_title(f"{labels.get(m, m)}\nq0 = {q0:g}", fontsize=8)
+            fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    return fig
