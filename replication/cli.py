@@ -14,7 +14,7 @@ import sys
 from .config import ConfigError
 
 #: Modules that contribute subcommands, in help order.
-COMMAND_MODULES = ["replication.commands.train"]
+COMMAND_MODULES = ["replication.commands.train", "replication.commands.compare"]
 
 
 class UserError(Exception):
