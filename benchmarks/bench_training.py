@@ -1,0 +1,120 @@
+"""Training speed of Algorithm 1: the numba kernel against its pure-Python twin.
+
+Setting: the paper's Fig. 2 run (Sec. IV scenario, α = 0.3, γ = 0.99, 180,000 episodes), trained
+by :func:`replication.kernel.train_chunk` in chunks of 1000 episodes, without greedy evaluations.
+The twin (:func:`replication.train.python_twin`, the same code run by CPython) trains the first
+``--twin-episodes`` episodes of the same run.
+
+Two step counts:
+
+* decision steps: Q-updates of Eq. (15), ``EpisodeChunk.steps`` (stop at landing);
+* simulated slots: slot transitions, N - 1 = 199 per episode whatever happens, including the
+  hover slots after landing (D9).
+
+Early episodes explore (ξ near 1) and rarely land, so nearly every slot is a decision; late ones
+land early. The ratio is therefore taken on simulated slots per second for both, and the
+kernel's speed on exactly the twin's episodes is printed too. The last line is machine-readable:
+``kernel_steps_per_s=<float> python_steps_per_s=<float> ratio=<float>`` (simulated slots/s).
+
+Usage: ``python benchmarks/bench_training.py [--episodes N] [--twin-episodes N] [--repeat R]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from replication import kernel
+from replication.config import RunConfig
+from replication.mdp import build_tables
+from replication.train import EpisodeChunk, initial_state, python_twin, run_chunk
+
+KERNEL_TARGET = 30e6  # simulated slots / s
+RATIO_TARGET = 100.0
+CHUNK = 1000
+
+
+def fig2_config(episodes: int) -> RunConfig:
+    return RunConfig().replace(learning={"alpha": 0.3, "episodes": episodes},
+                               experiment={"eval_every": 0})
+
+
+def time_training(cfg, tables, n_episodes, train_fn=None, chunk=CHUNK):
+    """Train n_episodes from a fresh state; (seconds in the kernel calls, decision steps, state)."""
+    state = initial_state(cfg, tables)
+    buf = EpisodeChunk.allocate(min(chunk, n_episodes), tables.n_slots)
+    seconds, decisions = 0.0, 0
+    while state.episode < n_episodes:
+        n = min(chunk, n_episodes - state.episode)
+        t0 = time.perf_counter()
+        out = run_chunk(cfg, tables, state, buf, n, train_fn=train_fn)
+        seconds += time.perf_counter() - t0
+        decisions += int(out.steps.sum())
+    return seconds, decisions, state
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=180_000, help="kernel episodes (Fig. 2)")
+    ap.add_argument("--twin-episodes", type=int, default=300, help="pure-Python twin episodes")
+    ap.add_argument("--repeat", type=int, default=3, help="kernel timings; the fastest counts")
+    args = ap.parse_args(argv)
+
+    cfg = fig2_config(args.episodes)
+    tables = build_tables(cfg)
+    slots_per_ep = tables.n_slots - 1
+    print(f"Fig. 2 setting: {tables.uav.n}x{tables.uav.n} UAV grid, {tables.eave.n}x"
+          f"{tables.eave.n} eave area, N = {tables.n_slots} slots, alpha = "
+          f"{cfg.learning.alpha}, gamma = {cfg.learning.gamma}, {args.episodes} episodes, "
+          f"chunks of {CHUNK}")
+    print("steps: 'decision' = one Q-update of Eq. (15) (chunk.steps); 'slot' = one simulated "
+          f"slot transition, N - 1 = {slots_per_ep} per episode incl. post-landing hover (D9)")
+    print("the summary line and the ratio use simulated slots/s for both implementations")
+
+    # warm-up: compile (or load numba's cache) before any timing
+    time_training(cfg, tables, 10)
+
+    runs = [time_training(cfg, tables, args.episodes) for _ in range(args.repeat)]
+    k_s, k_dec, k_state = min(runs, key=lambda r: r[0])
+    k_slots = args.episodes * slots_per_ep
+    print(f"kernel : {args.episodes} episodes in {k_s:.3f} s (best of "
+          f"{args.repeat}: {', '.join(f'{r[0]:.3f}' for r in runs)} s); "
+          f"{k_dec / args.episodes:.1f} decisions/episode")
+    print(f"kernel : {k_dec / k_s / 1e6:.2f} M decision steps/s, "
+          f"{k_slots / k_s / 1e6:.2f} M simulated slots/s")
+
+    n_tw = args.twin_episodes
+    same = [time_training(cfg, tables, n_tw) for _ in range(max(args.repeat, 5))]
+    s_s, s_dec, s_state = min(same, key=lambda r: r[0])
+    print(f"kernel : first {n_tw} episodes (the twin's work): {s_dec / s_s / 1e6:.2f} M decision "
+          f"steps/s, {n_tw * slots_per_ep / s_s / 1e6:.2f} M simulated slots/s")
+
+    twin = python_twin(kernel.train_chunk)
+    p_s, p_dec, p_state = time_training(cfg, tables, n_tw, train_fn=twin)
+    p_slots = n_tw * slots_per_ep
+    print(f"python : {n_tw} episodes in {p_s:.3f} s; {p_dec / n_tw:.1f} decisions/episode")
+    print(f"python : {p_dec / p_s / 1e3:.1f} k decision steps/s, "
+          f"{p_slots / p_s / 1e3:.1f} k simulated slots/s")
+    identical = (p_state.q.tobytes() == s_state.q.tobytes()
+                 and p_state.rng.bit_generator.state == s_state.rng.bit_generator.state)
+    print(f"python twin's Q-table after {n_tw} episodes identical to the kernel's: {identical}")
+
+    kernel_sps = k_slots / k_s
+    python_sps = p_slots / p_s
+    ratio = kernel_sps / python_sps
+    print(f"ratio (decision steps/s, full kernel run vs twin): {(k_dec / k_s) / (p_dec / p_s):.0f}x;"
+          f" same episodes: {(s_dec / s_s) / (p_dec / p_s):.0f}x")
+    print(f"ratio (simulated slots/s, full kernel run vs twin): {ratio:.0f}x; same episodes: "
+          f"{(n_tw * slots_per_ep / s_s) / python_sps:.0f}x")
+    print(f"targets: kernel >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
+          f"{'met' if kernel_sps >= KERNEL_TARGET else 'MISSED'}; ratio >= {RATIO_TARGET:.0f}x: "
+          f"{'met' if ratio >= RATIO_TARGET else 'MISSED'}")
+    assert np.isfinite(ratio)
+    print(f"kernel_steps_per_s={kernel_sps:.1f} python_steps_per_s={python_sps:.1f} "
+          f"ratio={ratio:.2f}")
+
+
+if __name__ == "__main__":
+    main()
