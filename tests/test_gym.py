@@ -1,0 +1,191 @@
+"""The Gymnasium environment SecureUAV-v0: API checks, and step-by-step agreement with the
+training kernel and the greedy rollouts on the same eave paths and actions."""
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from replication import baselines as B  # noqa: E402
+from replication.config import RunConfig  # noqa: E402
+from replication.gym import ENV_ID, SecureUAVEnv  # noqa: E402
+from replication.mdp import build_tables, sample_eave_paths  # noqa: E402
+from replication.train import (EpisodeChunk, initial_state, rollout, run_chunk,  # noqa: E402
+                               train)
+
+CFG = RunConfig()
+
+
+def small_cfg(**learning):
+    """A 5 x 5 plane (-10..10 m) with 12 slots: random exploration lands often."""
+    return RunConfig().replace(
+        scenario={"plane_size_m": 20.0, "uav_start_m": [-5.0, -5.0], "landing_m": [5.0, 5.0],
+                  "eave_points": 3, "eave_start_m": [0.0, 0.0], "flight_time_s": 12.0},
+        learning={"episodes": 400, **learning}, experiment={"eval_every": 0})
+
+
+def replay(env, eave_path, actions):
+    """Feed actions (-1 ends) on a fixed eave path; returns per-step (uav, eave, reward, term,
+    trunc) lists."""
+    obs, info = env.reset(options={"eave_path": eave_path})
+    out = []
+    for a in actions:
+        if a < 0:
+            break
+        obs, r, term, trunc, info = env.step(int(a))
+        out.append((int(obs[0]), int(obs[1]), r, term, trunc))
+        if term or trunc:
+            break
+    return out
+
+
+@pytest.mark.parametrize("time_in_obs", [False, True])
+def test_check_env_via_make(time_in_obs):
+    env = gymnasium.make(f"replication.gym:{ENV_ID}", time_in_obs=time_in_obs,
+                         render_mode="ansi")
+    check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert len(obs) == (3 if time_in_obs else 2)
+    assert "U" in env.render()
+    env.close()
+
+
+def test_registered_on_import():
+    assert ENV_ID in gymnasium.registry
+    env = gymnasium.make(ENV_ID)
+    assert isinstance(env.unwrapped, SecureUAVEnv)
+
+
+@pytest.mark.parametrize("time_aware", [False, True])
+@pytest.mark.parametrize("cfg_fn", [small_cfg, None], ids=["small", "sec4"])
+def test_env_replays_kernel_training_episodes(cfg_fn, time_aware):
+    """The kernel's exploring episodes (actions, eave walk) replayed in the env give the same
+    positions, rewards (Eq. (17)), landing and return."""
+    cfg = (cfg_fn(time_aware=time_aware) if cfg_fn else CFG.replace(
+        learning={"episodes": 2000, "time_aware": time_aware}, experiment={"eval_every": 0}))
+    tables = build_tables(cfg)
+    n_ep = 60
+    state = initial_state(cfg, tables)
+    chunk = run_chunk(cfg, tables, state, EpisodeChunk.allocate(n_ep, tables.n_slots), n_ep)
+    env = SecureUAVEnv(cfg)
+    landings = 0
+    for ep in range(n_ep):
+        steps = replay(env, chunk.eave[ep], chunk.action[ep])
+        assert len(steps) == chunk.steps[ep]
+        uav = [s[0] for s in steps]
+        np.testing.assert_array_equal(uav, chunk.uav[ep, 1:len(steps) + 1])
+        np.testing.assert_array_equal([s[1] for s in steps], chunk.eave[ep, 1:len(steps) + 1])
+        rewards = np.array([s[2] for s in steps])
+        np.testing.assert_allclose(rewards, chunk.reward[ep, 1:len(steps) + 1], rtol=1e-6)
+        assert rewards.sum() == pytest.approx(chunk.ret[ep], rel=1e-12, abs=1e-9)
+        term, trunc = steps[-1][3], steps[-1][4]
+        assert term == bool(chunk.landed[ep]) and trunc == (not chunk.landed[ep])
+        if term:
+            landings += 1
+            assert len(steps) + 1 == chunk.landing_slot[ep]
+    if cfg_fn:
+        assert landings > 0
+
+
+@pytest.mark.parametrize("time_aware", [False, True])
+def test_env_replays_greedy_rollouts(time_aware):
+    cfg = small_cfg(time_aware=time_aware)
+    tables = build_tables(cfg)
+    q = train(cfg).q
+    paths = sample_eave_paths(tables, 20, np.random.default_rng(4))
+    ro = rollout(cfg, tables, q, paths)
+    env = SecureUAVEnv(cfg, time_in_obs=time_aware)
+    for p in range(len(paths)):
+        obs, _ = env.reset(options={"eave_path": paths[p]})
+        ret = 0.0
+        for s in range(tables.n_slots - 1):
+            a = ro.action[p, s]
+            if a < 0:
+                break
+            tq = s if time_aware else 0
+            assert a == int(np.argmax(q[tq, obs[0], obs[1]]))  # the agent sees what Q sees
+            obs, r, term, trunc, _ = env.step(int(a))
+            assert obs[0] == ro.uav[p, s + 1]
+            ret += r
+            if term or trunc:
+                break
+        assert ret == pytest.approx(ro.ret[p], rel=1e-12, abs=1e-9)
+        assert term == bool(ro.landed[p])
+
+
+def test_env_with_online_optimum_lands_and_scores_like_baselines():
+    """Driving the env with the exact online policy reproduces its trajectory."""
+    tables = build_tables(CFG)
+    plan = B.online_optimum(tables)
+    path = sample_eave_paths(tables, 1, np.random.default_rng(2))[0]
+    expected = B.rollout_policy(tables, plan.policy, path[None])[0]
+    env = SecureUAVEnv(CFG)
+    obs, _ = env.reset(options={"eave_path": path})
+    for s in range(tables.n_slots - 1):
+        obs, r, term, trunc, info = env.step(int(plan.policy[s, obs[0], obs[1]]))
+        assert obs[0] == expected[s + 1] and info["slot"] == s + 2
+        if term:
+            break
+    assert term and obs[0] == tables.landing
+    assert (expected[s + 1:] == tables.landing).all()
+
+
+def test_own_random_walk_is_seeded_and_valid():
+    env = SecureUAVEnv(CFG)
+    tables = env.tables
+
+    def run(seed):
+        obs, _ = env.reset(seed=seed)
+        eave = [int(obs[1])]
+        done = False
+        while not done:
+            obs, r, term, trunc, _ = env.step(0)
+            eave.append(int(obs[1]))
+            done = term or trunc
+        return np.array(eave), term, trunc
+
+    a, term, trunc = run(5)
+    b, _, _ = run(5)
+    c, _, _ = run(6)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert len(a) == tables.n_slots and trunc and not term  # hovering at the start: time-out
+    assert (tables.eave_next[a[:-1]] == a[1:, None]).any(axis=1).all()  # walk moves only (D8)
+    assert a[0] == tables.eave_start
+
+
+def test_off_plane_move_is_penalised_and_blocked():
+    cfg = small_cfg()
+    env = SecureUAVEnv(cfg)
+    env.reset(seed=0)
+    env.step(1)  # left: (-5,-5) -> (-10,-5), on the edge
+    obs, r, _, _, info = env.step(1)  # left again: off the plane
+    assert info["off_plane"] and obs[0] == env.tables.uav.index(-10.0, -5.0)
+    assert r < cfg.reward.r_pen + 10
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3, int), "wrong-start", "jump"])
+def test_reset_rejects_bad_eave_paths(bad):
+    env = SecureUAVEnv(CFG)
+    tables = env.tables
+    path = sample_eave_paths(tables, 1, np.random.default_rng(0))[0].copy()
+    if isinstance(bad, str) and bad == "wrong-start":
+        path[0] = (tables.eave_start + 1) % tables.n_eave
+        bad = path
+    elif isinstance(bad, str):
+        path[5] = (path[4] + 2 * tables.eave.n) % tables.n_eave  # two rows away
+        bad = path
+    with pytest.raises(ValueError):
+        env.reset(options={"eave_path": bad})
+
+
+def test_step_after_end_and_invalid_action_raise():
+    env = SecureUAVEnv(CFG)
+    with pytest.raises(RuntimeError):
+        env.step(0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError):
+        env.step(7)
