@@ -74,11 +74,11 @@ class RewardConfig:
     """Penalty for a move that would leave the plane (Sec. IV)."""
     r_f: float = 3000.0
     """One-time reward for reaching the landing point (Sec. IV; one-time per D7)."""
-    zeta: float = 50.0
-    """Weight ζ of the GU-distance reward ζ/d_u in Eq. (16). Not reported (D3); chosen by the
-    calibration sweep in ``replication.experiments`` (D3 records the rule)."""
-    eta: float = 1.0
-    """Weight η of the landing-distance penalty in Eq. (16). Not reported (D4); see D3/D4."""
+    zeta: float = 2250.0
+    """Weight ζ of the GU-distance reward ζ/d_u in Eq. (16) [reward·m]. Not reported (D3); chosen
+    by the calibration sweep (``replication.calibration``, rule in D3)."""
+    eta: float = 30.0
+    """Weight η of the landing-distance penalty in Eq. (16) [reward/m]. Not reported (D4)."""
 
 
 @dataclass(frozen=True)
@@ -93,9 +93,9 @@ class LearningConfig:
     """Initial exploration probability ξ0 of Eq. (18)-(19) (Sec. IV)."""
     xi_f: float = 0.1
     """Lower bound ξ_f of the decay (19) (Sec. IV)."""
-    q0: float = 0.0
+    q0: float = 3000.0
     """Initial Q value q0 of every state-action pair (Algorithm 1, line 1). The paper asks for a
-    positive value but does not report it (D5)."""
+    positive value but does not report it (D5); chosen by the calibration sweep."""
     episodes: int = 200_000
     """Number of training episodes (Sec. IV: 180,000 for Fig. 2, 200,000 for Figs. 3-4)."""
     time_aware: bool = False

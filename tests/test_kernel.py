@@ -204,7 +204,7 @@ def dp_cfg(eta, time_aware, episodes, alpha=0.5):
     # ξ0 = ξ_f = 1: uniformly random behaviour; Q-learning is off-policy, so it still learns Q*.
     return RunConfig().replace(
         scenario=DP_SCENARIO, reward=dict(zeta=5.0, eta=eta, r_f=10.0),
-        learning=dict(alpha=alpha, gamma=0.9, xi0=1.0, xi_f=1.0, episodes=episodes,
+        learning=dict(alpha=alpha, gamma=0.9, q0=0.0, xi0=1.0, xi_f=1.0, episodes=episodes,
                       time_aware=time_aware),
         experiment=dict(eval_every=0))
 

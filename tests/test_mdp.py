@@ -10,7 +10,9 @@ from replication.config import RunConfig
 from replication.mdp import DOWN, LEFT, RIGHT, STATIC, UP
 from replication.train import train
 
-CFG = RunConfig()  # Sec. IV values
+# Sec. IV values; the unreported weights are pinned to round numbers (zeta = 50, eta = 1) so the
+# hand arithmetic below stays readable (the calibrated defaults are D3-D4 in paper/deviations.md).
+CFG = RunConfig().replace(reward=dict(zeta=50.0, eta=1.0))
 TABLES = mdp.build_tables(CFG)
 K = 21  # D1: 21 x 21 UAV points
 M = 5  # 5 x 5 eave points
