@@ -97,15 +97,16 @@ def test_eq15_by_hand_landing(fn):
     slot 2 -> 3: lands: r = r_f = 100 (D7), target = 100 (no bootstrap, D9),
         Q(1, R) = 5 + ½ (100 - 5) = 52.5; landing slot 3
     slot 3 -> 4: hover at the landing point (D9): action -1, reward 0, R_sec = 9.
-    Return 101; Eq. (8): (0.5 + 1.5 + 9 + 9)/4 = 5.
+    Return 101; Eq. (8): (0.5 + 1.5 + 9 + 9)/4 = 5. Q(s_L, ·) = 40 is ignored by the target.
     """
     w = line_world(4)
     q = np.zeros((1, 3, 1, 5))
     q[0, 0, 0] = [1, 0, 2, 0, 0]
     q[0, 1, 0] = [0, 0, 5, 0, 0]
+    q[0, 2, 0] = [40, 0, 0, 0, 0]  # Q at s_L (never updated) must not enter the target
     _, b = run_line(fn, w, q)
     assert q[0, 0, 0, RIGHT] == 2.75 and q[0, 1, 0, RIGHT] == 52.5
-    np.testing.assert_array_equal(q[0, 2], np.zeros((1, 5)))  # s_L is never updated
+    np.testing.assert_array_equal(q[0, 2], [[40, 0, 0, 0, 0]])  # s_L is never updated
     np.testing.assert_array_equal(b.uav[0], [0, 1, 2, 2])
     np.testing.assert_array_equal(b.action[0], [RIGHT, RIGHT, -1, -1])
     np.testing.assert_array_equal(b.reward[0], [0.0, 1.0, 100.0, 0.0])
@@ -154,19 +155,24 @@ def test_eq15_by_hand_time_aware_last_slot_is_terminal(fn):
 
 
 @BOTH
+@pytest.mark.parametrize("xi", [1.0, 0.5])
 @pytest.mark.parametrize("seed", range(5))
-def test_exploration_actions_match_uniform_draws(fn, seed):
-    """Eq. (18), D13: with ξ = 1 every decision explores with action floor(5 x / ξ), x being the
-    decision's uniform. With 3 decisions the stream is [eave digits (10 moves), x1, x2, x3]."""
+def test_exploration_actions_match_uniform_draws(fn, seed, xi):
+    """Eq. (18), D13: a decision explores iff its uniform x < ξ, with action floor(5 x / ξ);
+    otherwise it takes the greedy action (here STATIC, the unique maximum, so no tie draw).
+    With 3 decisions the stream is [eave digits (10 moves), x1, x2, x3]."""
     w = line_world(4)
     u = np.random.default_rng(seed).random(4)
-    _, b = run_line(fn, w, np.zeros((1, 3, 1, 5)), xi=1.0, seed=seed)
+    q = np.zeros((1, 3, 1, 5))
+    q[..., STATIC] = 1e6  # stays the unique maximum through the updates below
+    _, b = run_line(fn, w, q, xi=xi, seed=seed)
     pos = 0
     for s in range(3):
         if pos == w.landing:
             assert b.action[0, s] == -1
             continue
-        a = int(5 * u[1 + s])
+        x = u[1 + s]
+        a = int(5 * x / xi) if x < xi else STATIC
         assert b.action[0, s] == a
         pos = w.uav_next[pos, a]
         assert b.uav[0, s + 1] == pos
@@ -528,6 +534,12 @@ def test_buffers_steps_and_landing(logged):
     rew = a["reward"][landed]
     np.testing.assert_array_equal(rew[s == idx], cfg.reward.r_f)  # r_f once (D7)
     assert np.all(rew[s > idx] == 0.0)
+    # D9: the eave keeps walking while the UAV hovers (it moves with probability >= 2/5 from
+    # any point of its area, 4/5 from interior points)
+    ev = a["eave"][landed]
+    hover = (s[:, 1:] > idx)
+    moved = (ev[:, 1:] != ev[:, :-1])[hover]
+    assert hover.sum() > 1000 and moved.mean() > 0.4
 
 
 def test_buffers_moves_follow_tables(logged):
@@ -581,3 +593,8 @@ def test_rollout_buffers_consistent():
             assert ro.action[p, k] == int(np.argmax(q[0, u, paths[p, k]]))
     assert ro.landed.any()
     np.testing.assert_array_equal(ro.landed, ro.landing_slot > 0)
+    for p in np.nonzero(ro.landed)[0]:
+        k = ro.landing_slot[p] - 1  # array position of the landing slot
+        assert ro.uav[p, k] == t.landing and ro.uav[p, k - 1] != t.landing
+        assert ro.reward[p, k] == cfg.reward.r_f
+    assert not np.any(ro.uav[~ro.landed] == t.landing)
