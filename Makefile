@@ -22,6 +22,9 @@ setup: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+figures: $(STAMP)
+	$(BIN)/replication figures $(if $(QUICK),--quick)
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_training.py
 	$(BIN)/python benchmarks/bench_logging.py

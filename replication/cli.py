@@ -14,7 +14,8 @@ import sys
 from .config import ConfigError
 
 #: Modules that contribute subcommands, in help order.
-COMMAND_MODULES = ["replication.commands.train", "replication.commands.compare"]
+COMMAND_MODULES = ["replication.commands.train", "replication.commands.compare",
+                   "replication.commands.figures"]
 
 
 class UserError(Exception):

@@ -26,11 +26,16 @@ class MissingDataError(RuntimeError):
 
 @dataclass(frozen=True)
 class Context:
-    """Where a notebook reads data and writes figures (set by ``replication figures``)."""
+    """Where a notebook reads data and writes its outputs (set by ``replication figures``):
+    figures go to ``out/figures``, the report to ``out/REPLICATION.md``."""
 
     data: Path
-    figures: Path
+    out: Path
     quick: bool
+
+    @property
+    def figures(self) -> Path:
+        return self.out / "figures"
 
     @property
     def make_target(self) -> str:
@@ -38,13 +43,12 @@ class Context:
 
 
 def context() -> Context:
-    """From REPLICATION_DATA / REPLICATION_FIGURES / REPLICATION_QUICK (defaults: full scale,
-    ``data/`` and ``paper/figures/`` of this checkout)."""
+    """From REPLICATION_DATA / REPLICATION_OUT / REPLICATION_QUICK (defaults: full scale,
+    ``data/`` and ``paper/`` of this checkout)."""
     quick = os.environ.get("REPLICATION_QUICK", "0") == "1"
     data = Path(os.environ.get("REPLICATION_DATA", ROOT / ("data/quick" if quick else "data")))
-    figs = Path(os.environ.get("REPLICATION_FIGURES",
-                               ROOT / ("paper/quick/figures" if quick else "paper/figures")))
-    return Context(data, figs, quick)
+    out = Path(os.environ.get("REPLICATION_OUT", ROOT / ("paper/quick" if quick else "paper")))
+    return Context(data, out, quick)
 
 
 def run_path(data_dir: Path, cfg) -> Path:
@@ -153,3 +157,25 @@ def calibration_table(ctx: Context) -> pd.DataFrame:
     if not p.exists():
         raise MissingDataError(f"calibration sweep {p} is missing: run `{ctx.make_target}`")
     return pd.read_csv(p)
+
+
+def comparison_table(ctx: Context) -> pd.DataFrame:
+    """The policy comparison (``<data>/compare/table.csv``, see :mod:`replication.comparison_data`)."""
+    p = ctx.data / "compare" / "table.csv"
+    if not p.exists():
+        raise MissingDataError(f"comparison table {p} is missing: run `{ctx.make_target}`")
+    return pd.read_csv(p)
+
+
+def comparison_example(ctx: Context) -> dict:
+    """Every policy's trajectory on the first common eave path, with the tables to draw it."""
+    from .config import RunConfig
+    from .mdp import build_tables
+
+    p = ctx.data / "compare" / "example.npz"
+    if not p.exists():
+        raise MissingDataError(f"comparison example {p} is missing: run `{ctx.make_target}`")
+    z = np.load(p)
+    cfg = RunConfig()
+    return {"tables": build_tables(cfg), "scenario": cfg.scenario, "eave_path": z["eave_path"],
+            "trajectories": dict(zip(z["names"].tolist(), z["trajectories"]))}

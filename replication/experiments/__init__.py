@@ -3,8 +3,10 @@
 A file has ``description``, ``seeds``, an optional ``canonical_seed`` (the run that logs every
 step; the other seeds log per-episode summaries), ``[base.<section>]`` tables overriding the
 default :class:`~replication.config.RunConfig`, an optional ``[grid]`` table of
-``"section.field" = [values]`` (the Cartesian product is run for every seed) and a ``[quick]``
-table (``episodes``, ``seeds`` and grid lists) for the small-scale path (``make figures QUICK=1``).
+``"section.field" = [values]`` (the Cartesian product is run for every seed), optional
+``[variants.<name>.<section>]`` tables (each variant's overrides are applied on top of the base;
+variants x grid x seeds are run) and a ``[quick]`` table (``episodes``, ``seeds`` and grid lists)
+for the small-scale path (``make figures QUICK=1``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ class RunSpec:
     grid_values: tuple[tuple[str, Any], ...]
     seed: int
     canonical: bool
+    variant: str = ""
 
     @property
     def name(self) -> str:
@@ -53,8 +56,8 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def run_name(grid_values, seed: int) -> str:
-    parts = [f"{_short(k)}{_fmt(v)}" for k, v in grid_values]
+def run_name(grid_values, seed: int, variant: str = "") -> str:
+    parts = ([variant] if variant else []) + [f"{_short(k)}{_fmt(v)}" for k, v in grid_values]
     return "_".join(parts + [f"seed{seed:02d}"])
 
 
@@ -76,18 +79,23 @@ def load(name: str, quick: bool = False) -> Experiment:
                 grid[k] = list(q[k])
         if "episodes" in q:
             base = {**base, "learning": {**base.get("learning", {}), "episodes": q["episodes"]}}
-    base_cfg = RunConfig.from_dict(base)
     keys = tuple(grid)
+    variants = spec.get("variants", {"": {}})
     runs = []
-    for values in itertools.product(*(grid[k] for k in keys)):
-        gv = tuple(zip(keys, values))
-        for seed in seeds:
-            changes: dict[str, dict] = {}
-            for k, v in gv:
-                sec, fld = k.split(".")
-                changes.setdefault(sec, {})[fld] = v
-            changes.setdefault("experiment", {}).update(
-                {"name": name, "run": run_name(gv, seed), "seed": seed})
-            cfg = base_cfg.replace(**changes)
-            runs.append(RunSpec(cfg, gv, seed, canonical is not None and seed == canonical))
+    for variant, overrides in variants.items():
+        vbase = {sec: {**base.get(sec, {}), **overrides.get(sec, {})}
+                 for sec in set(base) | set(overrides)}
+        base_cfg = RunConfig.from_dict(vbase)
+        for values in itertools.product(*(grid[k] for k in keys)):
+            gv = tuple(zip(keys, values))
+            for seed in seeds:
+                changes: dict[str, dict] = {}
+                for k, v in gv:
+                    sec, fld = k.split(".")
+                    changes.setdefault(sec, {})[fld] = v
+                changes.setdefault("experiment", {}).update(
+                    {"name": name, "run": run_name(gv, seed, variant), "seed": seed})
+                cfg = base_cfg.replace(**changes)
+                runs.append(RunSpec(cfg, gv, seed, canonical is not None and seed == canonical,
+                                    variant))
     return Experiment(name, spec.get("description", ""), tuple(runs), keys, quick)

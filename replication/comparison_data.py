@@ -1,0 +1,85 @@
+"""The policy comparison of ``make figures``: stored learners against baselines and optima.
+
+The learners are the final Q-tables of the stored training runs (no retraining): the paper's
+learner for each α of ``fig3_fig4`` and the ``extensions`` variants, every seed. Baselines and
+exact optima come from :mod:`replication.baselines`; everything is scored on the same eave paths
+by :func:`replication.compare.run_comparison`. Outputs under ``<data>/compare/``:
+
+* ``table.csv``: one row per policy (:data:`replication.compare.TABLE_COLUMNS`);
+* ``example.npz``: eave path 0 and every policy's trajectory on it (first seed), for the figure.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import experiments
+from .compare import Learner, run_comparison
+from .config import RunConfig
+from .results import run_path
+from .storage import atomic_open
+
+N_PATHS = {False: 1000, True: 200}
+PATH_SEED = 12345  # root seed of the common eave paths, distinct from every training seed
+
+#: display name -> (experiment, variant, alpha or None)
+GROUPS = {
+    "Q-learning (paper), α=0.01": ("fig3_fig4", "", 0.01),
+    "Q-learning (paper), α=0.1": ("fig3_fig4", "", 0.1),
+    "Q-learning (paper), α=0.3": ("fig3_fig4", "", 0.3),
+    "Q-learning + time in state, α=0.3": ("extensions", "time_aware", None),
+    "Q-learning, secrecy ×100, α=0.3": ("extensions", "secrecy_w100", None),
+    "Q-learning + time, secrecy ×100, α=0.3": ("extensions", "time_aware_secrecy_w100", None),
+}
+
+
+def learner_runs(data: Path, quick: bool) -> dict[str, list[Path]]:
+    out: dict[str, list[Path]] = {}
+    for label, (exp_name, variant, alpha) in GROUPS.items():
+        exp = experiments.load(exp_name, quick=quick)
+        out[label] = [run_path(data, s.config) for s in exp.runs
+                      if s.variant == variant and (alpha is None
+                                                   or np.isclose(s.config.learning.alpha, alpha))]
+    return out
+
+
+def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
+                     force: bool = False) -> Path:
+    """Compute (or reuse) ``<data>/compare/table.csv``; returns its path."""
+    from .data import load_config, load_qtable  # noqa: F401
+
+    out = Path(data) / "compare"
+    table_path = out / "table.csv"
+    runs = learner_runs(data, quick)
+    n_paths = N_PATHS[quick]
+    missing = [p for ps in runs.values() for p in ps if not p.exists()]
+    if missing:
+        raise FileNotFoundError(f"comparison needs {missing[0]} (run the training experiments)")
+    digest = hashlib.sha256(json.dumps(
+        {"n_paths": n_paths, "seed": PATH_SEED,
+         "runs": {k: [load_config(p).to_json() for p in v] for k, v in runs.items()}},
+        sort_keys=True).encode()).hexdigest()[:16]
+    tag = out / "table.sha"
+    if not force and table_path.exists() and tag.exists() and tag.read_text().strip() == digest:
+        return table_path
+    learners, q_tables = [], {}
+    for label, paths in runs.items():
+        cfgs = [load_config(p) for p in paths]
+        learners.append(Learner(label, time_aware=cfgs[0].learning.time_aware))
+        q_tables[label] = [load_qtable(p) for p in paths]
+    cmp = run_comparison(RunConfig(), n_paths=n_paths, seed=PATH_SEED, learners=learners,
+                         q_tables=q_tables)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_open(table_path, "w") as f:
+        cmp.table.to_csv(f, index=False)
+    names = list(cmp.trajectories)
+    with atomic_open(out / "example.npz") as f:
+        np.savez(f, eave_path=cmp.paths[0], names=np.array(names),
+                 trajectories=np.stack([cmp.trajectories[n][0, 0] for n in names]))
+    with atomic_open(tag, "w") as f:
+        f.write(digest + "\n")
+    return table_path

@@ -1,0 +1,157 @@
+"""``make figures``: every experiment the report needs, computed once, then notebooks and report.
+
+Steps (each skipped when its output already exists for the same inputs):
+
+1. the calibration sweep (D3-D5) -> ``<data>/calibration/sweep.csv``;
+2. the training experiments (``fig2``, ``fig3_fig4``, ``extensions``) -> one MCAP dataset (+ .rrd)
+   per run under ``<data>/runs/<experiment>/``; the canonical seed logs every step, the other
+   seeds per-episode summaries and evaluations; a dataset whose stored config differs from the
+   experiment definition is recomputed (and says so);
+3. the policy comparison (baselines, exact optima, learners) -> ``<data>/compare/``;
+4. the notebooks, executed with nbclient into ``<out>/report/*.ipynb`` and ``*.html``; they
+   write the figures into ``<out>/figures/``;
+5. ``<out>/REPLICATION.md`` from :mod:`replication.report`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from . import calibration, experiments
+from .results import ROOT, run_path
+from .storage import atomic_open
+
+NOTEBOOKS = ("calibration", "fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate",
+             "comparison", "report")
+TRAINING = ("fig2", "fig3_fig4", "extensions")
+
+
+def log(msg: str) -> None:
+    print(f"[figures] {msg}", file=sys.stderr, flush=True)
+
+
+def _digest(exp: experiments.Experiment) -> str:
+    blob = json.dumps([r.config.to_dict() for r in exp.runs], sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def ensure_calibration(data: Path, quick: bool, jobs: int | None) -> pd.DataFrame:
+    exp = experiments.load("calibration", quick=quick)
+    out = data / "calibration" / "sweep.csv"
+    tag = out.with_suffix(".sha")
+    digest = _digest(exp)
+    if out.exists() and tag.exists() and tag.read_text().strip() == digest:
+        log(f"calibration: {out} is up to date")
+        return pd.read_csv(out)
+    log(f"calibration: {len(exp.runs)} runs")
+    rows = calibration.run_sweep(exp, jobs=jobs)
+    with atomic_open(out, "w") as f:
+        rows.to_csv(f, index=False)
+    with atomic_open(tag, "w") as f:
+        f.write(digest + "\n")
+    return rows
+
+
+def _record(args) -> dict:
+    spec, data = args
+    from .dataset import record_run
+
+    cfg = spec.config
+    return record_run(cfg, run_path(data, cfg).parent, log_steps="all" if spec.canonical
+                      else "none", force=True)
+
+
+def stale_runs(exp: experiments.Experiment, data: Path) -> list[experiments.RunSpec]:
+    """Runs whose dataset is missing, unreadable, or was made from a different config."""
+    from .data import DatasetError, load_config
+
+    todo = []
+    for spec in exp.runs:
+        p = run_path(data, spec.config)
+        if p.exists():
+            try:
+                if load_config(p) == spec.config:
+                    continue
+                log(f"{p}: stored config differs from the experiment definition; recomputing")
+            except DatasetError as exc:
+                log(f"{p}: unreadable ({exc}); recomputing")
+        todo.append(spec)
+    return todo
+
+
+def ensure_training(name: str, data: Path, quick: bool, jobs: int | None) -> None:
+    from .parallel import pmap
+
+    exp = experiments.load(name, quick=quick)
+    todo = stale_runs(exp, data)
+    if not todo:
+        log(f"{name}: all {len(exp.runs)} datasets up to date")
+        return
+    todo.sort(key=lambda s: not s.canonical)  # the long, fully logged runs first
+    log(f"{name}: training {len(todo)} of {len(exp.runs)} runs")
+    pmap(_record, [(s, data) for s in todo], jobs=jobs, desc=name,
+         weights=[s.config.learning.episodes * (3 if s.canonical else 1) for s in todo])
+
+
+def ensure_comparison(data: Path, quick: bool, jobs: int | None) -> None:
+    from .comparison_data import build_comparison
+
+    build_comparison(data, quick=quick, jobs=jobs)
+
+
+def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS) -> list[Path]:
+    """Run each notebook in ``notebooks/`` with nbclient; write executed .ipynb and .html."""
+    import nbformat
+    from nbclient import NotebookClient
+    from nbconvert import HTMLExporter
+
+    report = out / "report"
+    report.mkdir(parents=True, exist_ok=True)
+    env = {"REPLICATION_DATA": str(data.resolve()), "REPLICATION_QUICK": "1" if quick else "0",
+           "REPLICATION_OUT": str(out.resolve())}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    written = []
+    try:
+        for name in names:
+            src = ROOT / "notebooks" / f"{name}.ipynb"
+            nb = nbformat.read(src, as_version=4)
+            t0 = time.perf_counter()
+            NotebookClient(nb, timeout=600, kernel_name="python3",
+                           resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
+            with atomic_open(report / f"{name}.ipynb", "w") as f:
+                nbformat.write(nb, f)
+            html, _ = HTMLExporter().from_notebook_node(nb)
+            with atomic_open(report / f"{name}.html", "w") as f:
+                f.write(html)
+            written.append(report / f"{name}.html")
+            log(f"notebook {name}: executed in {time.perf_counter() - t0:.1f} s")
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return written
+
+
+def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
+        notebooks: bool = True) -> None:
+    t0 = time.perf_counter()
+    ensure_calibration(data, quick, jobs)
+    for name in TRAINING:
+        ensure_training(name, data, quick, jobs)
+    ensure_comparison(data, quick, jobs)
+    if notebooks:
+        execute_notebooks(data, out, quick)
+    from .report import write_report
+
+    path = write_report(data, out, quick)
+    log(f"done in {time.perf_counter() - t0:.0f} s: {path}")
