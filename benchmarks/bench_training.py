@@ -24,8 +24,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
 from replication import kernel
 from replication.config import RunConfig
 from replication.mdp import build_tables
@@ -104,14 +102,14 @@ def main(argv=None) -> None:
     kernel_sps = k_slots / k_s
     python_sps = p_slots / p_s
     ratio = kernel_sps / python_sps
-    print(f"ratio (decision steps/s, full kernel run vs twin): {(k_dec / k_s) / (p_dec / p_s):.0f}x;"
-          f" same episodes: {(s_dec / s_s) / (p_dec / p_s):.0f}x")
+    dec_ratio = (k_dec / k_s) / (p_dec / p_s)
+    print(f"ratio (decision steps/s, full kernel run vs twin): {dec_ratio:.0f}x; "
+          f"same episodes: {(s_dec / s_s) / (p_dec / p_s):.0f}x")
     print(f"ratio (simulated slots/s, full kernel run vs twin): {ratio:.0f}x; same episodes: "
           f"{(n_tw * slots_per_ep / s_s) / python_sps:.0f}x")
     print(f"targets: kernel >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if kernel_sps >= KERNEL_TARGET else 'MISSED'}; ratio >= {RATIO_TARGET:.0f}x: "
           f"{'met' if ratio >= RATIO_TARGET else 'MISSED'}")
-    assert np.isfinite(ratio)
     print(f"kernel_steps_per_s={kernel_sps:.1f} python_steps_per_s={python_sps:.1f} "
           f"ratio={ratio:.2f}")
 

@@ -356,7 +356,7 @@ def train_with(fn, cfg, n, *, chunk=None):
 
 TWIN_CASES = [
     # (config, episodes): ξ decays within the run so ties, greedy and exploration all occur
-    pytest.param(RunConfig().replace(learning=dict(episodes=40)), 40, id="sec-iv-q0=0"),
+    pytest.param(RunConfig().replace(learning=dict(episodes=40, q0=0.0)), 40, id="sec-iv-q0=0"),
     pytest.param(RunConfig().replace(learning=dict(episodes=20, q0=2.0, time_aware=True)), 20,
                  id="sec-iv-time-aware"),
     pytest.param(small_cfg(episodes=60, q0=1.0), 200, id="small-q0=1"),
