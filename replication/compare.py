@@ -6,7 +6,8 @@ seed are a training run's own streams, :func:`replication.train.seed_streams`).
 
 **Learners** (:class:`Learner`). ``q_learning`` is Algorithm 1 with the run config as given.
 ``q_time_aware`` adds the slot index to the state (D10). ``q_secrecy_weighted`` weights R_sec by
-``w`` in Eq. (17) next to the unchanged shaping terms; it is expressed with the existing config
+``w`` in Eq. (17) next to the unchanged shaping terms (by default ``w`` =
+:func:`matched_secrecy_weight`, which scales the largest secrecy reward to the largest ζ/d_u); it is expressed with the existing config
 fields, without touching the kernel: Q-learning (Eq. (15)), ξ-greedy (Eq. (18)) and the greedy
 policy (Eq. (14)) are equivariant under scaling every reward and q0 by the same positive factor,
 so ``w R_sec + r_au + r_f`` is learned exactly as ``R_sec + (r_au + r_f) / w``, i.e. with r_pen,
@@ -34,11 +35,6 @@ from .config import ConfigError, RunConfig
 from .mdp import Tables, build_tables, sample_eave_paths
 from .train import rollout, train
 
-#: Default weight w of R_sec for the secrecy-weighted learners (see the module docstring): with
-#: w = 10, w R_sec (about 0.5-4 per slot) is comparable to ζ/d_u (0.58-1 for ζ = 50) while r_f
-#: still dominates a whole flight's secrecy, so landing stays the learner's first concern.
-DEFAULT_SECRECY_WEIGHT = 10.0
-
 BASELINES = ("straight_line", "fly_hover_fly", "open_loop_optimum", "online_optimum",
              "clairvoyant_optimum")
 TABLE_COLUMNS = ("policy", "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
@@ -52,17 +48,32 @@ class Learner:
     name: str
     time_aware: bool = False
     """Slot index in the state (D10)."""
-    secrecy_weight: float = 1.0
-    """Weight w of R_sec in Eq. (17), realised by :func:`secrecy_weighted`."""
+    secrecy_weight: float | None = 1.0
+    """Weight w of R_sec in Eq. (17), realised by :func:`secrecy_weighted`; ``None``: the
+    config-dependent :func:`matched_secrecy_weight`."""
 
 
 LEARNERS: dict[str, Learner] = {
     "q_learning": Learner("q_learning"),
     "q_time_aware": Learner("q_time_aware", time_aware=True),
-    "q_secrecy_weighted": Learner("q_secrecy_weighted", secrecy_weight=DEFAULT_SECRECY_WEIGHT),
+    "q_secrecy_weighted": Learner("q_secrecy_weighted", secrecy_weight=None),
     "q_time_aware_secrecy_weighted": Learner("q_time_aware_secrecy_weighted", time_aware=True,
-                                             secrecy_weight=DEFAULT_SECRECY_WEIGHT),
+                                             secrecy_weight=None),
 }
+
+
+def matched_secrecy_weight(cfg: RunConfig) -> float:
+    """w = (ζ / H) / max R_sec: the weight that makes the largest secrecy reward w R_sec (Eq. (7))
+    equal to the largest GU-distance reward ζ/d_u of Eq. (16) (directly above the GU, d_u = H),
+    so that neither term swamps the other; 1 if that is below 1 (e.g. ζ = 0).
+
+    Measured at the calibrated defaults (ζ = 2250, w ≈ 116), with 200,000 episodes the
+    time-aware learner lands on 99 % of paths at w = 100, 82 % at w = 300 and 32 % at w = 1000,
+    while w <= 30 leaves R_sec without influence; the time-free learner never lands for w >= 30.
+    """
+    top = float(build_tables(cfg).secrecy.max())
+    w = cfg.reward.zeta / cfg.scenario.altitude_m / top if top > 0 else 1.0
+    return max(1.0, w)
 
 
 def secrecy_weighted(cfg: RunConfig, weight: float) -> RunConfig:
@@ -91,8 +102,9 @@ def learner_config(cfg: RunConfig, learner: Learner, episodes: int | None = None
     experiment: dict = {"eval_every": 0, "run": learner.name}
     if seed is not None:
         experiment["seed"] = int(seed)
+    w = learner.secrecy_weight
     return secrecy_weighted(cfg.replace(learning=learning, experiment=experiment),
-                            learner.secrecy_weight)
+                            matched_secrecy_weight(cfg) if w is None else w)
 
 
 def train_learner(cfg: RunConfig, learner: Learner, episodes: int | None = None,

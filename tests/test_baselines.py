@@ -295,7 +295,10 @@ def test_secrecy_weight_is_the_same_learning_as_scaling_r_sec():
 def test_learner_config_and_seeds():
     lc = C.learner_config(CFG, C.LEARNERS["q_time_aware_secrecy_weighted"], episodes=50, seed=9)
     assert lc.learning.time_aware and lc.learning.episodes == 50 and lc.experiment.seed == 9
-    assert lc.reward.zeta == CFG.reward.zeta / C.DEFAULT_SECRECY_WEIGHT
+    w = C.matched_secrecy_weight(CFG)
+    assert lc.reward.zeta == pytest.approx(CFG.reward.zeta / w)
+    assert w * TABLES.secrecy.max() == pytest.approx(CFG.reward.zeta / CFG.scenario.altitude_m)
+    assert C.matched_secrecy_weight(CFG.replace(reward={"zeta": 0.0})) == 1.0
     assert C.training_seeds(CFG, 3) == [0, 1, 2]
     assert C.training_seeds(CFG, [5, 7]) == [5, 7]
     with pytest.raises(ValueError):
