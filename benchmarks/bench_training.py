@@ -22,6 +22,7 @@ Usage: ``python benchmarks/bench_training.py [--episodes N] [--twin-episodes N] 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 from replication import kernel
@@ -40,17 +41,22 @@ def fig2_config(episodes: int) -> RunConfig:
 
 
 def time_training(cfg, tables, n_episodes, train_fn=None, chunk=CHUNK):
-    """Train n_episodes from a fresh state; (seconds in the kernel calls, decision steps, state)."""
+    """Train n_episodes from a fresh state.
+
+    Returns (wall seconds in the kernel calls, decision steps, final state, CPU seconds of this
+    process in the same calls); the CPU time excludes time the scheduler gave to other processes.
+    """
     state = initial_state(cfg, tables)
     buf = EpisodeChunk.allocate(min(chunk, n_episodes), tables.n_slots)
-    seconds, decisions = 0.0, 0
+    seconds, cpu, decisions = 0.0, 0.0, 0
     while state.episode < n_episodes:
         n = min(chunk, n_episodes - state.episode)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = run_chunk(cfg, tables, state, buf, n, train_fn=train_fn)
         seconds += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         decisions += int(out.steps.sum())
-    return seconds, decisions, state
+    return seconds, decisions, state, cpu
 
 
 def main(argv=None) -> None:
@@ -70,31 +76,36 @@ def main(argv=None) -> None:
     print("steps: 'decision' = one Q-update of Eq. (15) (chunk.steps); 'slot' = one simulated "
           f"slot transition, N - 1 = {slots_per_ep} per episode incl. post-landing hover (D9)")
     print("the summary line and the ratio use simulated slots/s for both implementations")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {os.cpu_count()} CPUs, 1-min load average {load:.2f} (timings are "
+          "single-threaded; a loaded machine slows them)")
 
     # warm-up: compile (or load numba's cache) before any timing
     time_training(cfg, tables, 10)
 
     runs = [time_training(cfg, tables, args.episodes) for _ in range(args.repeat)]
-    k_s, k_dec, k_state = min(runs, key=lambda r: r[0])
+    k_s, k_dec, k_state, k_cpu = min(runs, key=lambda r: r[0])
     k_slots = args.episodes * slots_per_ep
     print(f"kernel : {args.episodes} episodes in {k_s:.3f} s (best of "
           f"{args.repeat}: {', '.join(f'{r[0]:.3f}' for r in runs)} s); "
           f"{k_dec / args.episodes:.1f} decisions/episode")
     print(f"kernel : {k_dec / k_s / 1e6:.2f} M decision steps/s, "
-          f"{k_slots / k_s / 1e6:.2f} M simulated slots/s")
+          f"{k_slots / k_s / 1e6:.2f} M simulated slots/s (wall clock; per CPU second of this "
+          f"process: {k_dec / k_cpu / 1e6:.2f} M and {k_slots / k_cpu / 1e6:.2f} M)")
 
     n_tw = args.twin_episodes
     same = [time_training(cfg, tables, n_tw) for _ in range(max(args.repeat, 5))]
-    s_s, s_dec, s_state = min(same, key=lambda r: r[0])
+    s_s, s_dec, s_state, _ = min(same, key=lambda r: r[0])
     print(f"kernel : first {n_tw} episodes (the twin's work): {s_dec / s_s / 1e6:.2f} M decision "
           f"steps/s, {n_tw * slots_per_ep / s_s / 1e6:.2f} M simulated slots/s")
 
     twin = python_twin(kernel.train_chunk)
-    p_s, p_dec, p_state = time_training(cfg, tables, n_tw, train_fn=twin)
+    p_s, p_dec, p_state, p_cpu = time_training(cfg, tables, n_tw, train_fn=twin)
     p_slots = n_tw * slots_per_ep
     print(f"python : {n_tw} episodes in {p_s:.3f} s; {p_dec / n_tw:.1f} decisions/episode")
     print(f"python : {p_dec / p_s / 1e3:.1f} k decision steps/s, "
-          f"{p_slots / p_s / 1e3:.1f} k simulated slots/s")
+          f"{p_slots / p_s / 1e3:.1f} k simulated slots/s (wall clock; per CPU second: "
+          f"{p_dec / p_cpu / 1e3:.1f} k and {p_slots / p_cpu / 1e3:.1f} k)")
     identical = (p_state.q.tobytes() == s_state.q.tobytes()
                  and p_state.rng.bit_generator.state == s_state.rng.bit_generator.state)
     print(f"python twin's Q-table after {n_tw} episodes identical to the kernel's: {identical}")
@@ -106,10 +117,12 @@ def main(argv=None) -> None:
     print(f"ratio (decision steps/s, full kernel run vs twin): {dec_ratio:.0f}x; "
           f"same episodes: {(s_dec / s_s) / (p_dec / p_s):.0f}x")
     print(f"ratio (simulated slots/s, full kernel run vs twin): {ratio:.0f}x; same episodes: "
-          f"{(n_tw * slots_per_ep / s_s) / python_sps:.0f}x")
+          f"{(n_tw * slots_per_ep / s_s) / python_sps:.0f}x; per CPU second: "
+          f"{(k_slots / k_cpu) / (p_slots / p_cpu):.0f}x")
     print(f"targets: kernel >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if kernel_sps >= KERNEL_TARGET else 'MISSED'}; ratio >= {RATIO_TARGET:.0f}x: "
           f"{'met' if ratio >= RATIO_TARGET else 'MISSED'}")
+    print("summary (simulated slots per wall-clock second):")
     print(f"kernel_steps_per_s={kernel_sps:.1f} python_steps_per_s={python_sps:.1f} "
           f"ratio={ratio:.2f}")
 
