@@ -1,8 +1,9 @@
 """Command-line interface: ``replication <command> ...`` (also ``python -m replication``).
 
 Every command module exposes ``register(subparsers)``, which adds its parser and sets
-``func``. User errors (:class:`UserError` and :class:`~replication.config.ConfigError`) print one
-line ``replication: error: ...`` to stderr and exit with status 2.
+``func``. User errors (:class:`UserError`, :class:`~replication.config.ConfigError` and
+:class:`~replication.data.DatasetError`) print one line ``replication: error: ...`` to stderr and
+exit with status 2.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import importlib
 import sys
 
 from .config import ConfigError
+from .data import DatasetError
 
 #: Modules that contribute subcommands, in help order.
 COMMAND_MODULES = ["replication.commands.train", "replication.commands.compare",
@@ -20,6 +22,10 @@ COMMAND_MODULES = ["replication.commands.train", "replication.commands.compare",
 
 class UserError(Exception):
     """A problem with the user's input; reported as one line, exit status 2."""
+
+
+class RunFailed(RuntimeError):
+    """A computation could not finish (missing data, a failing notebook); one line, exit 1."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -44,9 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (UserError, ConfigError) as exc:
+    except (UserError, ConfigError, DatasetError) as exc:
         sys.stderr.write(f"replication: error: {exc}\n")
         return 2
+    except RunFailed as exc:
+        sys.stderr.write(f"replication: error: {exc}\n")
+        return 1
     except KeyboardInterrupt:
         sys.stderr.write("replication: interrupted\n")
         return 130

@@ -26,14 +26,28 @@ from .storage import atomic_open
 N_PATHS = {False: 1000, True: 200}
 PATH_SEED = 12345  # root seed of the common eave paths, distinct from every training seed
 
-#: display name -> (experiment, variant, alpha or None)
+#: learner name -> (experiment, variant, alpha or None)
 GROUPS = {
-    "Q-learning (paper), α=0.01": ("fig3_fig4", "", 0.01),
-    "Q-learning (paper), α=0.1": ("fig3_fig4", "", 0.1),
-    "Q-learning (paper), α=0.3": ("fig3_fig4", "", 0.3),
-    "Q-learning + time in state, α=0.3": ("extensions", "time_aware", None),
-    "Q-learning, secrecy ×100, α=0.3": ("extensions", "secrecy_w100", None),
-    "Q-learning + time, secrecy ×100, α=0.3": ("extensions", "time_aware_secrecy_w100", None),
+    "q_paper_alpha0.01": ("fig3_fig4", "", 0.01),
+    "q_paper_alpha0.1": ("fig3_fig4", "", 0.1),
+    "q_paper_alpha0.3": ("fig3_fig4", "", 0.3),
+    "q_time_aware": ("extensions", "time_aware", None),
+    "q_secrecy_w100": ("extensions", "secrecy_w100", None),
+    "q_time_aware_secrecy_w100": ("extensions", "time_aware_secrecy_w100", None),
+}
+DESCRIPTIONS = {
+    "straight_line": "shortest grid path at full speed, then hover at the landing point",
+    "fly_hover_fly": "fly to the best point under the eave's stationary law, hover, leave in time "
+                     "(BET, paper ref. [2])",
+    "open_loop_optimum": "best fixed trajectory for the expected secrecy rate (no eave feedback)",
+    "online_optimum": "backward induction over (t, UAV, eave): best policy seeing the eave now",
+    "clairvoyant_optimum": "best trajectory knowing the whole eave path (upper bound)",
+    "q_paper_alpha0.01": "paper's Q-learning, α = 0.01 (fig3_fig4 runs)",
+    "q_paper_alpha0.1": "paper's Q-learning, α = 0.1 (fig3_fig4 runs)",
+    "q_paper_alpha0.3": "paper's Q-learning, α = 0.3 (fig3_fig4 runs)",
+    "q_time_aware": "same, slot index added to the state (D10), α = 0.3",
+    "q_secrecy_w100": "same, R_sec weighted x100 in Eq. (17), α = 0.3",
+    "q_time_aware_secrecy_w100": "both changes, α = 0.3",
 }
 
 

@@ -12,17 +12,14 @@ from __future__ import annotations
 
 from typing import Mapping
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from . import baselines as B  # noqa: E402
-from .config import ScenarioConfig  # noqa: E402
-from .figures import _plane, fig2_trajectory  # noqa: E402
-from .mdp import Tables  # noqa: E402
+from . import baselines as B
+from .config import ScenarioConfig
+from .figures import _plane, fig2_trajectory
+from .mdp import Tables
 
 
 def trajectories_figure(tables: Tables, scenario: ScenarioConfig, eave_path: np.ndarray,

@@ -25,12 +25,17 @@ from pathlib import Path
 import pandas as pd
 
 from . import calibration, experiments
+from .cli import RunFailed
 from .results import ROOT, run_path
 from .storage import atomic_open
 
 NOTEBOOKS = ("calibration", "fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate",
              "comparison", "report")
 TRAINING = ("fig2", "fig3_fig4", "extensions")
+
+
+class PipelineError(RunFailed):
+    """A step of ``make figures`` failed; the message says which and where to look."""
 
 
 def log(msg: str) -> None:
@@ -110,6 +115,7 @@ def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS) -> li
     """Run each notebook in ``notebooks/`` with nbclient; write executed .ipynb and .html."""
     import nbformat
     from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
     from nbconvert import HTMLExporter
 
     report = out / "report"
@@ -124,8 +130,16 @@ def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS) -> li
             src = ROOT / "notebooks" / f"{name}.ipynb"
             nb = nbformat.read(src, as_version=4)
             t0 = time.perf_counter()
-            NotebookClient(nb, timeout=600, kernel_name="python3",
-                           resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
+            client = NotebookClient(nb, timeout=600, kernel_name="python3",
+                                    extra_arguments=["--IPKernelApp.log_level=ERROR"],
+                                    resources={"metadata": {"path": str(ROOT / "notebooks")}})
+            try:
+                client.execute()
+            except CellExecutionError as exc:
+                failed = report / f"{name}.failed.ipynb"
+                nbformat.write(nb, failed)
+                raise PipelineError(f"notebook {name} failed: {exc.ename}: {exc.evalue} "
+                                    f"(partly executed copy: {failed})") from None
             with atomic_open(report / f"{name}.ipynb", "w") as f:
                 nbformat.write(nb, f)
             html, _ = HTMLExporter().from_notebook_node(nb)

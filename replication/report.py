@@ -231,8 +231,8 @@ def build_markdown(ctx, base: Path | None = None) -> str:
         "",
     ]
     for c in claims:
-        out.append(f"- **{c.id} ({c.figure}) — {c.verdict}.** {c.statement[0].upper()}"
-                   f"{c.statement[1:]}." + (f" Why not: {c.reason}." if c.reason else ""))
+        out.append(f"- **{c.id} ({c.figure}) — {c.verdict}.** The paper: {c.statement}."
+                   + (f" Why not: {c.reason}." if c.reason else ""))
     gap = _comparison_summary(ctx)
     if gap:
         out += ["", gap]
@@ -301,7 +301,7 @@ def comparison_sentence(table: pd.DataFrame) -> str:
     t = table.set_index("policy")
     if "online_optimum" not in t.index or "straight_line" not in t.index:
         return ""
-    learners = [p for p in t.index if p.startswith("Q-learning")]
+    learners = [p for p in t.index if p.startswith("q_")]
     if not learners:
         return ""
     opt = t.loc["online_optimum", "avg_secrecy_rate"]
@@ -325,8 +325,16 @@ def _comparison_section(ctx, base) -> list[str]:
             "All policies on the same eave paths (common random numbers), scored by Eq. (8) "
             "over all N slots; 95 % bootstrap CIs over paths (and seeds for learners). "
             "gap_closed = (policy − straight line) / (online optimum − straight line).", "",
-            dataframe_markdown(table), "",
+            dataframe_markdown(_described(table)), "",
             f"![comparison]({_rel(ctx.figures / 'comparison.png', base)})", ""]
+
+
+def _described(table: pd.DataFrame) -> pd.DataFrame:
+    from .comparison_data import DESCRIPTIONS
+
+    t = table.copy()
+    t.insert(1, "what", [DESCRIPTIONS.get(p, "") for p in t["policy"]])
+    return t
 
 
 def write_report(data: Path, out: Path, quick: bool) -> Path:

@@ -16,12 +16,13 @@ import numpy as np
 import pandas as pd
 
 from . import analysis, experiments
+from .cli import RunFailed
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-class MissingDataError(RuntimeError):
-    pass
+class MissingDataError(RunFailed):
+    """A dataset a notebook or the report needs is not there; names the make target."""
 
 
 @dataclass(frozen=True)
