@@ -34,18 +34,18 @@ import json
 import struct
 import zlib
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
-import pandas as pd
 
-from . import schema, wire
+if TYPE_CHECKING:
+    import pandas as pd
 
 SUMMARY_COLUMNS = ("episode", "xi", "return", "avg_secrecy_rate", "landed", "landing_slot",
                    "steps")
 EVALUATION_COLUMNS = ("train_episode", "path", "return", "avg_secrecy_rate", "landed",
                       "landing_slot", "steps")
-STEP_ARRAYS = schema.STEP_NAMES
+STEP_ARRAYS = ("uav_x", "uav_y", "eave_x", "eave_y", "action", "reward", "secrecy_rate")
 NS_PER_EPISODE = 1_000_000_000
 _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 1 + 8 + 8 + 8 + 4
@@ -200,6 +200,8 @@ class _Run:
 
     def messages(self, data: np.ndarray, topic: str):
         """(starts, lengths, log_times) of ``topic``'s messages in one chunk's records."""
+        from . import wire
+
         cap = len(data) // 31 + 1
         starts = np.empty(cap, np.int64)
         lengths = np.empty(cap, np.int64)
@@ -227,6 +229,8 @@ def _why(exc: BaseException) -> str:
 # --------------------------------------------------------------------------- rollouts decoding
 def _alloc(run: _Run, n_rows: int, want_steps: bool):
     """Output arrays of the rollout decoder for n_rows messages."""
+    from . import wire
+
     n = run.n_slots
     ints = np.zeros((n_rows, wire.N_SCALARS), np.int64)
     bits = np.zeros((n_rows, wire.N_SCALARS), np.uint64)
@@ -238,6 +242,8 @@ def _alloc(run: _Run, n_rows: int, want_steps: bool):
 
 
 def _run_decoder(run, data, starts, lengths, rows, want_steps, bufs):
+    from . import wire
+
     ints, bits, has, out_int, out_flt = bufs
     code, i = wire.decode_rollouts(
         data, starts, lengths, rows, run.n_slots, want_steps, ints, bits, has, out_int,
@@ -283,6 +289,10 @@ def load_episodes(path: str | Path, fields: Sequence[str] | None = None,
     unknown = [c for c in cols if c not in SUMMARY_COLUMNS]
     if unknown:
         raise ValueError(f"unknown summary field(s) {unknown}; choose from {SUMMARY_COLUMNS}")
+    import pandas as pd
+
+    from . import schema
+
     cls = schema.message_class(schema.EPISODE_SUMMARIES)
     with _open(path) as run:
         parts = []
@@ -385,6 +395,8 @@ def _evaluation_chunks(run: _Run, times=None):
 
 def load_evaluations(path: str | Path) -> pd.DataFrame:
     """One row per greedy evaluation rollout, sorted by (train_episode, path)."""
+    import pandas as pd
+
     with _open(path) as run:
         frames = []
         for ci in _evaluation_chunks(run):

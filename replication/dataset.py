@@ -56,8 +56,10 @@ import json
 import os
 import pickle
 import platform
+import queue
 import shutil
 import subprocess
+import threading
 import time
 import zlib
 from pathlib import Path
@@ -155,7 +157,11 @@ def _metre_tables(cfg: RunConfig, tables: Tables) -> tuple[np.ndarray, ...]:
 
 def git_commit() -> str:
     """HEAD of the repository holding this package (``-dirty`` if tracked files changed), or
-    ``unknown``."""
+    ``unknown``; the environment variable ``REPLICATION_GIT_COMMIT`` overrides it (tests pin it
+    so that commits made meanwhile do not change the bytes they compare)."""
+    pinned = os.environ.get("REPLICATION_GIT_COMMIT")
+    if pinned:
+        return pinned
     root = Path(__file__).resolve().parent.parent
     try:
         head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
@@ -255,11 +261,79 @@ def _writer_state(w) -> bytes:
                         protocol=5)
 
 
+def _bulk_capable(w) -> bool:
+    return all(hasattr(w, a) for a in ("_Writer__chunk_builder", "_Writer__statistics",
+                                       "_Writer__chunk_size", "_Writer__finalize_chunk"))
+
+
+def add_records(w, channel_id: int, blob: bytes, offsets: np.ndarray, log_times: np.ndarray,
+                bulk: bool = True) -> None:
+    """Add pre-framed MCAP Message records ``blob[offsets[i]:offsets[i+1]]`` (see
+    :func:`replication.wire.encode_rollouts`) to writer ``w``.
+
+    Equivalent, byte for byte, to calling ``w.add_message`` once per message (a test checks
+    this), but it appends each chunk's run of records at once and keeps the writer's
+    statistics, message index and chunk-size rule itself, so 200,000 messages cost a few hundred
+    Python calls. Falls back to ``add_message`` if the writer's internals are not the ones of
+    mcap 1.6 (or with ``bulk=False``).
+    """
+    n = len(log_times)
+    if n == 0:
+        return
+    off = np.asarray(offsets, np.int64)
+    times = np.asarray(log_times, np.int64)
+    if not (bulk and _bulk_capable(w)):
+        mv = memoryview(blob)
+        hdr = wire.MESSAGE_HEADER_BYTES
+        for i, (a, b, t) in enumerate(zip(off[:-1].tolist(), off[1:].tolist(), times.tolist())):
+            seq = int.from_bytes(blob[a + 11:a + 15], "little")
+            w.add_message(channel_id, t, mv[a + hdr:b], t, seq)
+        return
+    cb, st = w._Writer__chunk_builder, w._Writer__statistics
+    limit = w._Writer__chunk_size
+    mv = memoryview(blob)
+    ends = off[1:]
+    i = 0
+    while i < n:
+        c0 = cb.count
+        # add_message finalizes the chunk right after the first message that lifts its size
+        # above the limit: with messages i..k added the chunk holds c0 + ends[k] - off[i] bytes
+        k = int(np.searchsorted(ends, limit - c0 + off[i], side="right"))
+        j = min(n, k + 1)
+        t = times[i:j]
+        tmin, tmax = int(t.min()), int(t.max())
+        if st.message_count == 0:
+            st.message_start_time = tmin
+        else:
+            st.message_start_time = min(tmin, st.message_start_time)
+        st.message_end_time = max(tmax, st.message_end_time)
+        st.channel_message_counts[channel_id] += j - i
+        st.message_count += j - i
+        if cb.num_messages == 0:
+            cb.message_start_time = tmin
+        else:
+            cb.message_start_time = min(cb.message_start_time, tmin)
+        cb.message_end_time = max(cb.message_end_time, tmax)
+        if not cb.message_indices.get(channel_id):
+            from mcap.records import MessageIndex
+
+            cb.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+        rel = (off[i:j] - off[i] + c0).tolist()
+        cb.message_indices[channel_id].records.extend(zip(t.tolist(), rel))
+        cb.num_messages += j - i
+        cb.record_writer.write(mv[off[i]:off[j]])
+        if cb.count > limit:
+            w._Writer__finalize_chunk()
+        i = j
+
+
 class _Recorder:
     """Receives train() callbacks and writes the MCAP; owns the segment/checkpoint logic."""
 
     def __init__(self, cfg: RunConfig, tables: Tables, log_steps: str, stream: _TrackedFile,
-                 part: Path):
+                 part: Path, bulk: bool = True, threaded: bool = True):
+        self.bulk = bulk
+        self.thread: threading.Thread | None = None
         self.cfg, self.tables, self.log_steps = cfg, tables, log_steps
         self.keep_every = parse_log_steps(log_steps)
         self.luts = _metre_tables(cfg, tables)
@@ -277,6 +351,8 @@ class _Recorder:
         self.eval_seq = 0
         self.buf = np.zeros(0, np.uint8)
         self.channels: dict[str, int] = {}
+        if threaded:
+            self._start_thread()
 
     # ------------------------------------------------------------ file start / resume
     def start(self) -> None:
@@ -312,7 +388,9 @@ class _Recorder:
 
     # ------------------------------------------------------------ train() callbacks
     def _encode(self, key1, key2, key2_double, ret, avg, landed, landing_slot, steps, with_steps,
-                uav, eave, action, reward, secrecy) -> tuple[bytes, np.ndarray]:
+                uav, eave, action, reward, secrecy, channel_id, sequence,
+                log_time) -> tuple[bytes, np.ndarray]:
+        """MCAP Message records of Episode (key2_double) or Evaluation messages."""
         n = len(key1)
         need = n * wire.max_message_bytes(self.n_slots)
         if len(self.buf) < need:
@@ -332,23 +410,71 @@ class _Recorder:
             np.ascontiguousarray(uav), np.ascontiguousarray(eave), *self.luts,
             np.ascontiguousarray(action),
             np.ascontiguousarray(reward, np.float32).view(np.uint8),
-            np.ascontiguousarray(secrecy, np.float32).view(np.uint8), self.buf, offsets)
+            np.ascontiguousarray(secrecy, np.float32).view(np.uint8), channel_id,
+            np.ascontiguousarray(sequence, np.int64), np.ascontiguousarray(log_time, np.int64),
+            self.buf, offsets)
         return self.buf[:total].tobytes(), offsets
 
+    # ------------------------------------------------------------ writer thread
+    # Encoding runs in the training thread; everything that touches the MCAP writer runs, in
+    # submission order, in one writer thread, so zstd compression (which releases the GIL)
+    # overlaps with training. The bytes do not depend on the threading.
+    def _start_thread(self) -> None:
+        self.jobs: queue.Queue = queue.Queue(maxsize=4)
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run_jobs, name="mcap-writer", daemon=True)
+        self.thread.start()
+
+    def _run_jobs(self) -> None:
+        while True:
+            job = self.jobs.get()
+            try:
+                if job is None:
+                    return
+                if self.error is None:
+                    job[0](*job[1:])
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the training thread
+                self.error = exc
+            finally:
+                self.jobs.task_done()
+
+    def _submit(self, fn, *args) -> None:
+        if self.thread is None:
+            fn(*args)
+            return
+        if self.error is not None:
+            raise self.error
+        self.jobs.put((fn,) + args)
+
+    def drain(self) -> None:
+        """Wait for every submitted write; re-raise a writer-thread failure."""
+        if self.thread is not None:
+            self.jobs.join()
+            if self.error is not None:
+                raise self.error
+
+    def close(self, abort: bool = False) -> None:
+        """Stop the writer thread (skipping pending writes if ``abort``)."""
+        if self.thread is not None:
+            if abort and self.error is None:
+                self.error = _Aborted()
+            self.jobs.put(None)
+            self.thread.join()
+            self.thread = None
+
+    # ------------------------------------------------------------ train() callbacks
     def on_chunk(self, chunk: EpisodeChunk, state: TrainState) -> None:
         self.state = state
         n, e0 = len(chunk), chunk.first_episode
         episodes = np.arange(e0, e0 + n, dtype=np.int64)
         with_steps = (episodes % self.keep_every == 0) if self.keep_every else np.zeros(n, bool)
+        ch = self.channels[TOPIC_EPISODE]
+        times = episodes * NS_PER_EPISODE
         blob, off = self._encode(episodes, chunk.xi, True, chunk.ret, chunk.avg_secrecy,
                                  chunk.landed, chunk.landing_slot, chunk.steps, with_steps,
                                  chunk.uav, chunk.eave, chunk.action, chunk.reward,
-                                 chunk.secrecy)
-        mv, o = memoryview(blob), off.tolist()
-        add, ch = self.writer.add_message, self.channels[TOPIC_EPISODE]
-        for i in range(n):
-            t = (e0 + i) * NS_PER_EPISODE
-            add(ch, t, mv[o[i]:o[i + 1]], t, e0 + i)
+                                 chunk.secrecy, ch, episodes, times)
+        self._submit(add_records, self.writer, ch, blob, off, times, self.bulk)
         for k, v in zip(SUMMARY_FIELDS, (episodes, chunk.xi, chunk.ret, chunk.avg_secrecy,
                                          chunk.landed, chunk.landing_slot, chunk.steps)):
             self.summaries[k].append(np.array(v))
@@ -359,10 +485,13 @@ class _Recorder:
     def on_eval(self, episode: int, ro: Rollouts) -> None:
         p = len(ro.ret)
         steps = (ro.action >= 0).sum(axis=1)
+        seq = self.eval_seq + np.arange(p)
+        self.eval_seq += p
         blob, off = self._encode(np.full(p, episode), np.arange(p), False, ro.ret,
                                  ro.avg_secrecy, ro.landed, ro.landing_slot, steps,
                                  np.ones(p, bool), ro.uav, ro.eave, ro.action, ro.reward,
-                                 ro.secrecy)
+                                 ro.secrecy, self.channels[TOPIC_EVALUATION], seq,
+                                 np.full(p, episode * NS_PER_EPISODE))
         self.eval_msgs.append((episode, blob, off))
         if self._boundary(episode):
             self._end_segment()
@@ -392,13 +521,22 @@ class _Recorder:
             "steps": s["steps"].astype(np.int64)})
 
     def _end_segment(self) -> None:
-        w, state = self.writer, self.state
+        """Hand the segment's closing writes, with a snapshot of the training state at its end,
+        to the writer thread."""
+        state = self.state
         end = state.episode
+        snap = {"episode": end, "xi": state.xi, "rng": state.rng.bit_generator.state,
+                "q": state.q.copy(), "eval_seq": self.eval_seq}
+        evals, self.eval_msgs = self.eval_msgs, []
+        self._submit(self._write_segment, self.seg_start, end, self.summary_arrays(), evals, snap)
+        self.seg_start = end
+
+    def _write_segment(self, start: int, end: int, s: dict, evals: list, snap: dict) -> None:
+        w = self.writer
         w.flush()
-        s = self.summary_arrays()
         cls = schema.message_class(schema.EPISODE_SUMMARIES)
         ch = self.channels[TOPIC_SUMMARY]
-        first = self.seg_start
+        first = start
         seq = first // SUMMARY_BLOCK
         while first < end:
             last = min(end, (first // SUMMARY_BLOCK + 1) * SUMMARY_BLOCK)
@@ -412,47 +550,39 @@ class _Recorder:
             seq += 1
             first = last
         w.flush()
-        if self.eval_msgs:
+        if evals:
             ch = self.channels[TOPIC_EVALUATION]
-            for episode, blob, off in self.eval_msgs:
-                mv, o = memoryview(blob), off.tolist()
-                t = episode * NS_PER_EPISODE
-                for i in range(len(o) - 1):
-                    w.add_message(ch, t, mv[o[i]:o[i + 1]], t, self.eval_seq)
-                    self.eval_seq += 1
-            self.eval_msgs = []
+            for episode, blob, off in evals:
+                add_records(w, ch, blob, off, np.full(len(off) - 1, episode * NS_PER_EPISODE),
+                            self.bulk)
             w.flush()
         if self.snap_every and end % self.snap_every == 0 and end < self.total:
-            suffix, media, data = qtable_bytes(state.q)
+            suffix, media, data = qtable_bytes(snap["q"])
             t = end * NS_PER_EPISODE
             w.add_attachment(0, t, snapshot_name(end) + suffix, media, data)
-        self.seg_start = end
         if end < self.total:
-            self._checkpoint()
+            self._checkpoint(s, snap)
 
-    def _checkpoint(self) -> None:
-        state = self.state
+    def _checkpoint(self, summaries: dict, snap: dict) -> None:
         self.stream.sync()
         ck = {
             "checkpoint_format": CHECKPOINT_FORMAT,
             "mcap": _mcap_version(),
             "config": self.cfg.to_json(),
             "log_steps": self.log_steps,
-            "episode": state.episode,
-            "xi": state.xi,
-            "rng": state.rng.bit_generator.state,
-            "q": state.q,
+            **snap,
             "offset": self.stream.pos,
             "crc": self.stream.crc,
             "writer": _writer_state(self.writer),
             "channels": self.channels,
-            "summaries": self.summary_arrays(),
-            "eval_seq": self.eval_seq,
+            "summaries": summaries,
         }
         with atomic_open(self.part / "checkpoint.pkl") as f:
             pickle.dump(ck, f, protocol=5)
 
     def finish(self, q: np.ndarray, metrics: dict, steps: int) -> None:
+        self.drain()
+        self.close()
         w = self.writer
         suffix, media, data = qtable_bytes(q)
         w.add_attachment(0, self.total * NS_PER_EPISODE, QTABLE_FINAL + suffix, media, data)
@@ -463,6 +593,10 @@ class _Recorder:
                                                     "avg_secrecy_rate", "mean_landing_slot")}})
         w.finish()
         self.stream.sync()
+
+
+class _Aborted(Exception):
+    """Marks the writer thread as stopped by an interruption of the training thread."""
 
 
 def _mcap_version() -> str:
@@ -533,14 +667,15 @@ def _rerun_writer():
 
 def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
                force: bool = False, resume: bool = False, progress: bool = False,
-               rrd_every: int | None = None, rrd: bool = True) -> dict:
+               rrd_every: int | None = None, rrd: bool = True, _bulk: bool = True) -> dict:
     """Train one run and write its MCAP dataset ``<out_dir>/<run>.mcap`` (and ``<run>.rrd`` via
     :mod:`replication.rerun_log` when that module exists and ``rrd``).
 
     ``force`` replaces existing outputs and discards a leftover interrupted run; ``resume``
     continues an interrupted run from its last checkpoint (from scratch if there is none).
     Returns :func:`replication.train.final_metrics` plus ``steps``, ``wall_s``, ``kernel_s``,
-    ``path`` and ``rrd`` (path or None).
+    ``path`` and ``rrd`` (path or None). ``_bulk=False`` writes every message through
+    ``Writer.add_message`` (slow; for the equivalence test of :func:`add_records`).
     """
     t0 = time.perf_counter()
     parse_log_steps(log_steps)
@@ -570,13 +705,13 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     if ck is None:
         f = open(part_mcap, "wb")
         stream = _TrackedFile(f)
-        rec = _Recorder(cfg, tables, log_steps, stream, part)
+        rec = _Recorder(cfg, tables, log_steps, stream, part, _bulk)
         rec.start()
         state = None
     else:
         f = _open_partial_prefix(part_mcap, ck["offset"], ck["crc"])
         stream = _TrackedFile(f, ck["offset"], ck["crc"])
-        rec = _Recorder(cfg, tables, log_steps, stream, part)
+        rec = _Recorder(cfg, tables, log_steps, stream, part, _bulk)
         state = rec.restore(ck)
         del ck
     try:
@@ -586,6 +721,9 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         metrics = final_metrics(summary)
         steps = int(summary["steps"].sum())
         rec.finish(result.q, metrics, steps)
+    except BaseException:
+        rec.close(abort=True)
+        raise
     finally:
         f.close()
     os.replace(part_mcap, final)

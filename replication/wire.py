@@ -30,6 +30,10 @@ N_STEP_ARRAYS = 7  #: step arrays, field numbers 8..14; 8..12 sint32, 13..14 flo
 FIRST_ARRAY_FIELD = 8
 FIRST_FLOAT_FIELD = 13
 
+OP_MESSAGE = 0x05
+#: MCAP Message record header: opcode u8, length u64, channel u16, sequence u32, log/publish u64
+MESSAGE_HEADER_BYTES = 1 + 8 + 2 + 4 + 8 + 8
+
 # decoder error codes
 ERR_TRUNCATED = -1
 ERR_WIRE_TYPE = -2
@@ -118,7 +122,8 @@ def _put_packed_float(buf, pos, field, bytes_row, n):
 @numba.njit(cache=True, nogil=True)
 def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, landed,
                     landing_slot, steps, with_steps, uav, eave, uav_xm, uav_ym, eave_xm,
-                    eave_ym, action, reward_bytes, secrecy_bytes, buf, offsets):
+                    eave_ym, action, reward_bytes, secrecy_bytes, channel_id, sequence,
+                    log_time, buf, offsets):
     """Encode n ``Episode`` (``key2_double``: field 2 is ξ as double bits) or ``Evaluation``
     (field 2 is the path index, a varint) messages into ``buf``; ``offsets[i]:offsets[i+1]``
     is message i. Returns the number of bytes written.
@@ -127,13 +132,21 @@ def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, 
     lookup tables; action is (n, N) int; reward/secrecy are the float32 arrays viewed as
     (n, 4 N) uint8 (little-endian machine).
     Step arrays are written only where ``with_steps[i]``.
+
+    With ``channel_id > 0`` each message is framed as a complete MCAP Message record (opcode
+    0x05, u64 record length, u16 channel_id, u32 ``sequence[i]``, u64 ``log_time[i]`` as log
+    and publish time, then the protobuf bytes), exactly as ``mcap.writer.Writer.add_message``
+    writes it, and ``offsets`` delimit records.
     """
     n = key1.shape[0]
     n_slots = uav.shape[1]
     empty = np.zeros(0, np.int32)
     pos = 0
+    framed = channel_id > 0
     for i in range(n):
         offsets[i] = pos
+        if framed:
+            pos += MESSAGE_HEADER_BYTES
         if key1[i] != 0:
             pos = _put_varint(buf, pos, (1 << 3) | WT_VARINT)
             pos = _put_varint(buf, pos, key1[i])
@@ -167,15 +180,34 @@ def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, 
             pos = _put_packed_sint32(buf, pos, 12, action[i], empty, n_slots)
             pos = _put_packed_float(buf, pos, 13, reward_bytes[i], n_slots)
             pos = _put_packed_float(buf, pos, 14, secrecy_bytes[i], n_slots)
+        if framed:
+            _put_message_header(buf, offsets[i], pos - offsets[i] - 9, channel_id, sequence[i],
+                                log_time[i])
     offsets[n] = pos
     return pos
 
 
+@numba.njit(cache=True, inline="always")
+def _put_uint(buf, pos, v, nbytes):
+    for k in range(nbytes):
+        buf[pos + k] = (v >> (8 * k)) & 0xFF
+
+
+@numba.njit(cache=True)
+def _put_message_header(buf, pos, length, channel_id, sequence, log_time):
+    buf[pos] = OP_MESSAGE
+    _put_uint(buf, pos + 1, np.int64(length), 8)
+    _put_uint(buf, pos + 9, np.int64(channel_id), 2)
+    _put_uint(buf, pos + 11, np.int64(sequence), 4)
+    _put_uint(buf, pos + 15, np.int64(log_time), 8)
+    _put_uint(buf, pos + 23, np.int64(log_time), 8)
+
+
 def max_message_bytes(n_slots: int) -> int:
-    """Upper bound of one encoded Episode/Evaluation message."""
+    """Upper bound of one encoded Episode/Evaluation message, with its MCAP record header."""
     scalars = 7 * (1 + 10)
     arrays = 5 * (1 + 5 + 5 * n_slots) + 2 * (1 + 5 + 4 * n_slots)
-    return scalars + arrays
+    return MESSAGE_HEADER_BYTES + scalars + arrays
 
 
 # --------------------------------------------------------------------------- decoding
@@ -352,7 +384,6 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
 
 
 # --------------------------------------------------------------------------- MCAP chunk records
-OP_MESSAGE = 0x05
 
 
 @numba.njit(cache=True, nogil=True)

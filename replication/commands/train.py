@@ -1,4 +1,9 @@
-"""``replication train``: one training run of Algorithm 1 from a config file and/or flags."""
+"""``replication train``: one training run of Algorithm 1 from a config file and/or flags.
+
+Writes the run's MCAP dataset ``<out>/<run>.mcap`` (see :mod:`replication.dataset`), plus the
+Rerun recording ``<out>/<run>.rrd`` when :mod:`replication.rerun_log` is available. The default
+``--out`` is ``data/runs/<experiment.name>``.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..config import RunConfig, load_config
-from ..storage import OutputExistsError, atomic_open, check_writable
 
 #: flag -> (section, field, type)
 OVERRIDES = {
@@ -29,15 +31,26 @@ OVERRIDES = {
 
 def register(sub) -> None:
     p = sub.add_parser("train", help="train one run of Algorithm 1",
-                       description="Train one run of Algorithm 1 (Q-learning trajectory design).")
+                       description="Train one run of Algorithm 1 (Q-learning trajectory design) "
+                                   "and write its MCAP dataset.")
     p.add_argument("--config", type=Path, help="run config (.toml or .json); flags override it")
     for flag, (_, _, typ) in OVERRIDES.items():
         p.add_argument(f"--{flag.replace('_', '-')}", dest=flag, type=typ, default=None,
                        metavar=typ.__name__.upper())
     p.add_argument("--time-aware", action="store_true", default=None,
                    help="add the slot index to the state (extension, D10)")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: data/runs/<experiment name>)")
+    p.add_argument("--log-steps", default="all", metavar="all|none|every:K",
+                   help="per-slot arrays to keep in /episode: all (default), none, or every K-th "
+                        "episode")
+    p.add_argument("--rrd-every", type=int, default=None, metavar="K",
+                   help="Rerun recording: trajectories of every K-th episode")
+    p.add_argument("--no-rrd", action="store_true", help="do not write the Rerun recording")
+    p.add_argument("--force", action="store_true",
+                   help="replace existing outputs and discard an interrupted run")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from its last checkpoint")
     p.add_argument("--json", action="store_true", help="print a one-line JSON summary")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -55,33 +68,38 @@ def resolve_config(args) -> RunConfig:
     return cfg.replace(**changes) if changes else cfg
 
 
-def output_path(cfg: RunConfig, out: Path) -> Path:
-    return out / f"{cfg.experiment.run}.npz"
+def output_dir(cfg: RunConfig, out: Path | None) -> Path:
+    return out if out is not None else Path("data") / "runs" / cfg.experiment.name
 
 
 def run(args) -> int:
     from ..cli import UserError
-    from ..train import final_metrics, train
+    from ..dataset import parse_log_steps, record_run
+    from ..storage import OutputExistsError
 
     cfg = resolve_config(args)
+    parse_log_steps(args.log_steps)
+    if args.rrd_every is not None and args.rrd_every < 1:
+        raise UserError(f"--rrd-every must be >= 1, got {args.rrd_every}")
+    out = output_dir(cfg, args.out)
     try:
-        path = check_writable(output_path(cfg, args.out), args.force)
+        result = record_run(cfg, out, log_steps=args.log_steps, force=args.force,
+                            resume=args.resume,
+                            progress=not args.no_progress and sys.stderr.isatty(),
+                            rrd_every=args.rrd_every, rrd=not args.no_rrd)
     except OutputExistsError as exc:
         raise UserError(str(exc)) from None
-    if args.out.exists() and not args.out.is_dir():
-        raise UserError(f"--out {args.out} exists and is not a folder")
-    result = train(cfg, progress=not args.no_progress and sys.stderr.isatty())
-    with atomic_open(path) as f:
-        np.savez(f, q=result.q, config=np.array(cfg.to_json()),
-                 **{c: result.summary[c].to_numpy() for c in result.summary.columns})
-    metrics = final_metrics(result.summary)
-    report = {**metrics, "steps": result.steps, "wall_s": round(result.wall_s, 3),
-              "kernel_s": round(result.kernel_s, 3), "output": str(path)}
+    report = {k: result[k] for k in ("episodes", "final_window", "mean_return", "landing_rate",
+                                     "avg_secrecy_rate", "mean_landing_slot", "steps")}
+    report = {k: (None if isinstance(v, float) and v != v else v) for k, v in report.items()}
+    report.update(wall_s=round(result["wall_s"], 3), kernel_s=round(result["kernel_s"], 3),
+                  output=result["path"], rrd=result["rrd"])
     if args.json:
         print(json.dumps(report))
     else:
-        print(f"{cfg.experiment.name}/{cfg.experiment.run}: {metrics['episodes']} episodes in "
-              f"{result.wall_s:.1f} s; last {metrics['final_window']} episodes: mean return "
-              f"{metrics['mean_return']:.1f}, landing rate {metrics['landing_rate']:.3f}, "
-              f"average secrecy rate {metrics['avg_secrecy_rate']:.4f} bit/s/Hz -> {path}")
+        print(f"{cfg.experiment.name}/{cfg.experiment.run}: {report['episodes']} episodes in "
+              f"{result['wall_s']:.1f} s; last {report['final_window']} episodes: mean return "
+              f"{report['mean_return']:.1f}, landing rate {report['landing_rate']:.3f}, "
+              f"average secrecy rate {report['avg_secrecy_rate']:.4f} bit/s/Hz -> "
+              f"{result['path']}")
     return 0
