@@ -261,21 +261,29 @@ def online_optimum(tables: Tables, absorbing_landing: bool = True) -> OnlinePlan
 
 
 @numba.njit(cache=True)
-def _rollout_policy(policy, uav_next, start, eave_paths, out):
+def _rollout_policy(policy, uav_next, start, landing, absorbing, eave_paths, out):
+    time_indexed = policy.shape[0] > 1
     for p in range(eave_paths.shape[0]):
         u = start
         out[p, 0] = u
         for s in range(eave_paths.shape[1] - 1):
-            u = uav_next[u, policy[s, u, eave_paths[p, s]]]
+            if not (absorbing and u == landing):
+                u = uav_next[u, policy[s if time_indexed else 0, u, eave_paths[p, s]]]
             out[p, s + 1] = u
 
 
-def rollout_policy(tables: Tables, policy: np.ndarray, eave_paths: np.ndarray) -> np.ndarray:
-    """(P, N) trajectories of a time-indexed policy table (N-1, U, E) along eave paths (P, N):
-    the action of slot s+1 is ``policy[s, u_s, e_s]`` (the eave position is observed, D6)."""
+def rollout_policy(tables: Tables, policy: np.ndarray, eave_paths: np.ndarray,
+                   absorbing_landing: bool = True) -> np.ndarray:
+    """(P, N) trajectories of a policy table along eave paths (P, N): the action of slot s+1 is
+    ``policy[s, u_s, e_s]`` (the eave position is observed, D6); ``policy`` is (N-1, U, E), or
+    (1, U, E) for a time-free policy. The landing point holds the UAV (D9) if absorbing."""
     paths = np.ascontiguousarray(eave_paths, dtype=np.int32)
+    pol = np.ascontiguousarray(policy)
+    if pol.ndim != 3 or pol.shape[0] not in (1, tables.n_slots - 1):
+        raise ValueError(f"policy must be (1 or N-1, U, E), got {pol.shape}")
     out = np.empty(paths.shape, dtype=np.int64)
-    _rollout_policy(policy, tables.uav_next, tables.start, paths, out)
+    _rollout_policy(pol, tables.uav_next, tables.start, tables.landing, absorbing_landing, paths,
+                    out)
     return out
 
 
@@ -359,3 +367,69 @@ def open_loop_optimum(tables: Tables, n_paths: int = 1,
     reward = (tables.secrecy @ eave_marginals(tables).T).T  # (N, U)
     traj, _ = plan_trajectory(tables, reward, absorbing_landing)
     return _fit(tables, traj, n_paths)
+
+
+# ----------------------------------------------------------------------------- exact expectations
+
+@numba.njit(cache=True)
+def _policy_expectation(policy, uav_next, eave_next, secrecy, start, eave_start, landing,
+                        n_slots, absorbing):
+    n_u, n_e = secrecy.shape
+    n_m = eave_next.shape[1]
+    time_indexed = policy.shape[0] > 1
+    dist = np.zeros((n_u, n_e))
+    new = np.zeros((n_u, n_e))
+    dist[start, eave_start] = 1.0
+    total = 0.0
+    for s in range(n_slots):
+        for u in range(n_u):
+            for e in range(n_e):
+                total += dist[u, e] * secrecy[u, e]
+        if s == n_slots - 1:
+            break
+        new[:, :] = 0.0
+        k = s if time_indexed else 0
+        for u in range(n_u):
+            for e in range(n_e):
+                mass = dist[u, e]
+                if mass == 0.0:
+                    continue
+                un = u if absorbing and u == landing else uav_next[u, policy[k, u, e]]
+                for m in range(n_m):
+                    new[un, eave_next[e, m]] += mass / n_m
+        dist, new = new, dist
+    landed = 0.0
+    for e in range(n_e):
+        landed += dist[landing, e]
+    return total / n_slots, landed
+
+
+def policy_expectation(tables: Tables, policy: np.ndarray,
+                       absorbing_landing: bool = True) -> tuple[float, float]:
+    """Exact E[Eq. (8)] and P(9b) of a Markov policy over the eave's random walk (D8).
+
+    ``policy`` is (1, U, E) (time-free, the paper's state) or (N-1, U, E) (time-indexed) of
+    actions; the joint (UAV, eave) distribution is propagated forward slot by slot, the landing
+    point holding the UAV (D9). Returns (expected average secrecy rate, landing probability).
+    """
+    pol = np.ascontiguousarray(policy, dtype=np.int64)
+    if pol.ndim != 3 or pol.shape[0] not in (1, tables.n_slots - 1):
+        raise ValueError(f"policy must be (1 or N-1, U, E), got {pol.shape}")
+    avg, landed = _policy_expectation(pol, tables.uav_next, tables.eave_next, tables.secrecy,
+                                      tables.start, tables.eave_start, tables.landing,
+                                      tables.n_slots, absorbing_landing)
+    return float(avg), float(landed)
+
+
+def greedy_policy(q: np.ndarray) -> np.ndarray:
+    """(T, U, E) actions of Eq. (14) for a Q-table (T, U, E, 5), ties to the lowest index as in
+    the greedy evaluation rollouts (D12)."""
+    return np.argmax(q, axis=-1)
+
+
+def trajectory_expectation(tables: Tables, traj: np.ndarray) -> float:
+    """Exact E[Eq. (8)] of a fixed trajectory (N,): sum over slots of E[R_sec(u_s, e_s)] under the
+    slot marginals of :func:`eave_marginals`, divided by N."""
+    traj = np.asarray(traj)
+    marg = eave_marginals(tables)
+    return float(np.einsum("se,se->", tables.secrecy[traj], marg) / tables.n_slots)

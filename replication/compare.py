@@ -14,6 +14,11 @@ so ``w R_sec + r_au + r_f`` is learned exactly as ``R_sec + (r_au + r_f) / w``, 
 r_f, ζ, η and q0 divided by w (:func:`secrecy_weighted`). The Q-table comes out divided by w;
 trajectories are the same. ``q_time_aware_secrecy_weighted`` combines both changes.
 
+**Exact columns.** ``exact_avg_secrecy_rate`` / ``exact_landing_rate`` are expectations over the
+eave's walk without path sampling (:func:`replication.baselines.policy_expectation` and
+:func:`~replication.baselines.trajectory_expectation`; per-seed means for learners); the
+clairvoyant optimum has none (NaN).
+
 **Intervals.** ``ci_low`` / ``ci_high`` are 95 % percentile-bootstrap intervals
 (``scipy.stats.bootstrap``) of the mean: over paths for the baselines and for a learner trained
 with one seed; over the per-seed means (each over the same P paths) for a learner trained with
@@ -38,7 +43,8 @@ from .train import rollout, train
 BASELINES = ("straight_line", "fly_hover_fly", "open_loop_optimum", "online_optimum",
              "clairvoyant_optimum")
 TABLE_COLUMNS = ("policy", "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
-                 "mean_landing_step", "gap_closed", "n_seeds", "n_paths")
+                 "mean_landing_step", "gap_closed", "exact_avg_secrecy_rate",
+                 "exact_landing_rate", "n_seeds", "n_paths")
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,7 @@ class Comparison:
     paths: np.ndarray  #: (P, N) common eave paths
     trajectories: dict[str, np.ndarray]  #: name -> (K, P, N) UAV trajectories (K = 1: baselines)
     scores: dict[str, list[B.Score]]  #: name -> one Score per training seed (one for baselines)
+    exact: dict[str, list[tuple[float, float]]]  #: name -> per seed (E[Eq. (8)], P(9b))
     online: B.OnlinePlan
     table: pd.DataFrame
     seeds: list[int] = field(default_factory=list)
@@ -171,12 +178,16 @@ class Comparison:
 
 
 def summarize(scores: Mapping[str, Sequence[B.Score]], rng: np.random.Generator,
-              n_resamples: int = 9999) -> pd.DataFrame:
+              n_resamples: int = 9999,
+              exact: Mapping[str, Sequence[tuple[float, float]]] | None = None) -> pd.DataFrame:
     """One row per policy (columns :data:`TABLE_COLUMNS`) from per-seed scores.
 
-    ``gap_closed = (policy - straight_line) / (online_optimum - straight_line)`` when both
-    reference rows are present.
+    ``gap_closed = (policy - straight_line) / (online_optimum - straight_line)`` (sampled means,
+    common paths) when both reference rows are present. ``exact[name]`` holds per-seed exact
+    expectations (E[Eq. (8)], P(landed)) over the eave's walk, no path sampling (NaN if absent:
+    the clairvoyant optimum has none in closed form).
     """
+    exact = exact or {}
     rows = []
     for name, per_seed in scores.items():
         sec = np.stack([s.avg_secrecy for s in per_seed])  # (K, P)
@@ -184,7 +195,10 @@ def summarize(scores: Mapping[str, Sequence[B.Score]], rng: np.random.Generator,
         slot = np.stack([s.landing_slot for s in per_seed])
         sample = sec[0] if len(per_seed) == 1 else sec.mean(axis=1)
         lo, hi = bootstrap_ci(sample, rng, n_resamples)
+        ex = np.array(exact.get(name, [(np.nan, np.nan)]), dtype=float).reshape(-1, 2)
         rows.append({
+            "exact_avg_secrecy_rate": float(ex[:, 0].mean()),
+            "exact_landing_rate": float(ex[:, 1].mean()),
             "policy": name, "avg_secrecy_rate": float(sec.mean()), "ci_low": lo, "ci_high": hi,
             "landing_rate": float(landed.mean()),
             "mean_landing_step": float(slot[landed].mean()) if landed.any() else float("nan"),
@@ -230,6 +244,7 @@ def run_comparison(cfg: RunConfig, n_paths: int = 1000, seed: int = 0,
     tables = build_tables(cfg)
     paths = comparison_paths(tables, n_paths, seed)
     trajectories: dict[str, np.ndarray] = {}
+    exact: dict[str, list[tuple[float, float]]] = {}
     timings: dict[str, float] = {}
 
     def timed(name, fn):
@@ -250,19 +265,23 @@ def run_comparison(cfg: RunConfig, n_paths: int = 1000, seed: int = 0,
         "clairvoyant_optimum", lambda: B.clairvoyant_optimum(tables, paths)[0])
     for name in BASELINES:
         trajectories[name] = trajectories[name][None]
+    for name in ("straight_line", "fly_hover_fly", "open_loop_optimum"):
+        exact[name] = [(B.trajectory_expectation(tables, trajectories[name][0, 0]), 1.0)]
+    exact["online_optimum"] = [B.policy_expectation(tables, online.policy)]
     for lr in learners:
         t0 = time.perf_counter()
         qs = q_tables.get(lr.name)
         if qs is None:
             qs = [train_learner(cfg, lr, episodes, s, progress=progress) for s in seed_list]
         trajectories[lr.name] = np.stack([learner_trajectories(cfg, lr, q, paths) for q in qs])
+        exact[lr.name] = [B.policy_expectation(tables, B.greedy_policy(q)) for q in qs]
         timings[lr.name] = time.perf_counter() - t0
     scores = {name: [B.score(tables, tr, paths) for tr in trs]
               for name, trs in trajectories.items()}
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[3])
-    table = summarize(scores, rng, n_resamples)
+    table = summarize(scores, rng, n_resamples, exact)
     return Comparison(tables=tables, paths=paths, trajectories=trajectories, scores=scores,
-                      online=online, table=table, seeds=seed_list, timings=timings)
+                      exact=exact, online=online, table=table, seeds=seed_list, timings=timings)
 
 
 def compare(cfg: RunConfig, n_paths: int = 1000, seed: int = 0,

@@ -320,6 +320,10 @@ def test_compare_table():
     assert (df["ci_high"] >= df["avg_secrecy_rate"] - 1e-15).all()
     assert row.loc["clairvoyant_optimum", "avg_secrecy_rate"] >= row["avg_secrecy_rate"].max()
     assert row.loc["straight_line", "mean_landing_step"] == 25
+    assert row.loc["online_optimum", "exact_avg_secrecy_rate"] == pytest.approx(
+        B.online_optimum(TABLES).expected_average(TABLES), rel=1e-12)
+    assert np.isnan(row.loc["clairvoyant_optimum", "exact_avg_secrecy_rate"])
+    assert row[["exact_avg_secrecy_rate", "exact_landing_rate"]].drop("clairvoyant_optimum").notna().all().all()
     again = C.compare(CFG, n_paths=40, seed=3, learners=["q_learning"], episodes=200, seeds=2,
                       n_resamples=499)
     assert again.iloc[:5].equals(df.iloc[:5])  # deterministic given the seed
@@ -372,3 +376,39 @@ def test_figures_build(policies):
                     TABLES, online["straight_line"], PATHS)]}, np.random.default_rng(0), 99))):
         assert isinstance(fig, plt.Figure)
         plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- exact expectations
+@pytest.mark.parametrize("time_indexed", [False, True])
+def test_policy_expectation_equals_average_over_all_eave_paths(time_indexed):
+    t = tiny_tables(5)
+    rng = np.random.default_rng(0)
+    pol = rng.integers(0, 5, size=(t.n_slots - 1 if time_indexed else 1, t.n_uav, t.n_eave))
+    paths = all_eave_paths(t)
+    sc = B.score(t, B.rollout_policy(t, pol, paths), paths)
+    avg, landed = B.policy_expectation(t, pol)
+    assert avg == pytest.approx(sc.avg_secrecy.mean(), rel=1e-12)
+    assert landed == pytest.approx(sc.landed.mean(), rel=1e-12)
+
+
+def test_policy_expectation_of_a_learner_matches_kernel_rollouts_on_all_paths():
+    cfg = tiny(flight_time_s=6.0).replace(learning={"episodes": 300}, experiment={"eval_every": 0})
+    t = build_tables(cfg)
+    q = train(cfg).q
+    paths = all_eave_paths(t)
+    ro = rollout(cfg, t, q, paths)
+    avg, landed = B.policy_expectation(t, B.greedy_policy(q))
+    assert avg == pytest.approx(ro.avg_secrecy.mean(), rel=1e-12)
+    assert landed == pytest.approx(ro.landed.mean(), rel=1e-12)
+
+
+def test_trajectory_expectation_and_online_plan_value():
+    t = tiny_tables(6)
+    paths = all_eave_paths(t)
+    traj = B.straight_line(t)[0]
+    assert B.trajectory_expectation(t, traj) == pytest.approx(
+        t.secrecy[traj, paths].mean(), rel=1e-12)
+    plan = B.online_optimum(TABLES)
+    avg, landed = B.policy_expectation(TABLES, plan.policy)
+    assert avg == pytest.approx(plan.expected_average(TABLES), rel=1e-12)
+    assert landed == pytest.approx(1.0, abs=1e-12)
