@@ -1,0 +1,99 @@
+"""`make figures QUICK=1` end to end: experiments, executed notebooks, figures, report."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import nbformat
+import numpy as np
+import pytest
+
+from replication import pipeline, results
+
+ROOT = Path(__file__).resolve().parent.parent
+FIGURES = ("fig2", "fig2_paths", "fig3", "fig4", "calibration", "comparison",
+           "optimal_vs_learned", "secrecy_maps")
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("quick")
+    data, out = base / "data", base / "out"
+    cmd = [sys.executable, "-m", "replication", "figures", "--quick", "--data", str(data),
+           "--out", str(out), "--jobs", "2"]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert first.returncode == 0, first.stderr[-3000:]
+    second = subprocess.run(cmd + ["--no-notebooks"], capture_output=True, text=True,
+                            timeout=300)
+    return data, out, first, second
+
+
+@pytest.mark.slow
+def test_quick_pipeline_writes_figures(quick_run):
+    _, out, _, _ = quick_run
+    for name in FIGURES:
+        png = out / "figures" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+        img = mpimg.imread(png)
+        assert img.shape[0] > 200 and img.shape[1] > 200, name
+        assert float(np.std(img)) > 0.01, f"{name} is blank"
+        assert (out / "figures" / f"{name}.pdf").read_bytes()[:4] == b"%PDF"
+
+
+@pytest.mark.slow
+def test_quick_pipeline_executes_every_notebook(quick_run):
+    _, out, _, _ = quick_run
+    for name in pipeline.NOTEBOOKS:
+        nb = nbformat.read(out / "report" / f"{name}.ipynb", as_version=4)
+        code = [c for c in nb.cells if c.cell_type == "code"]
+        assert code and all(c.execution_count for c in code), name
+        assert not any(o.get("output_type") == "error" for c in code for o in c.outputs), name
+        html = (out / "report" / f"{name}.html").read_text()
+        assert "<html" in html and len(html) > 10_000
+
+
+@pytest.mark.slow
+def test_quick_pipeline_report_and_caching(quick_run):
+    data, out, _, second = quick_run
+    md = (out / "REPLICATION.md").read_text()
+    for claim in ("C1", "C2", "C3", "C4"):
+        assert f"**{claim} (" in md
+    assert "QUICK" in md and "Deviations register" in md and "online_optimum" in md
+    assert md.count("— reproduced.") + md.count("— partly.") + md.count("— not reproduced.") == 4
+    # the second run recomputes nothing
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "training" not in second.stderr and "up to date" in second.stderr
+    # canonical runs log every step, their .rrd recordings sit next to them
+    assert list((data / "runs" / "fig2").glob("*.rrd"))
+
+
+def test_missing_data_names_the_make_target(tmp_path):
+    ctx = results.Context(tmp_path / "nothing", tmp_path / "out", quick=True)
+    with pytest.raises(results.MissingDataError, match=r"make figures QUICK=1"):
+        results.learning_curves(ctx)
+    with pytest.raises(results.MissingDataError, match=r"`make figures`"):
+        results.calibration_table(results.Context(tmp_path, tmp_path, quick=False))
+
+
+def test_notebooks_are_thin_and_never_train():
+    for name in pipeline.NOTEBOOKS:
+        nb = json.loads((ROOT / "notebooks" / f"{name}.ipynb").read_text())
+        src = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+        for forbidden in ("train(", "record_run", "run_sweep", "build_comparison"):
+            assert forbidden not in src, (name, forbidden)
+        assert all(not c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code"), \
+            f"{name} is committed with outputs"
+
+
+def test_figures_cli_rejects_bad_input(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    r = subprocess.run([sys.executable, "-m", "replication", "figures", "--data", str(f)],
+                       capture_output=True, text=True, env={**os.environ})
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--data" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "replication", "figures", "--jobs", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--jobs" in r.stderr
