@@ -17,7 +17,7 @@ from .data import DatasetError
 
 #: Modules that contribute subcommands, in help order.
 COMMAND_MODULES = ["replication.commands.train", "replication.commands.compare",
-                   "replication.commands.figures"]
+                   "replication.commands.figures", "replication.commands.view"]
 
 
 class UserError(Exception):

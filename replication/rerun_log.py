@@ -1,0 +1,693 @@
+"""Rerun recordings (``.rrd``) of training runs: learning curves, trajectories in 3D and top-down.
+
+The core functions take plain numpy arrays (positions in metres) and a :class:`RunConfig`;
+:func:`write_run_recording` and :func:`write_episodes_recording` are thin wrappers that read a
+run's MCAP dataset through :mod:`replication.data`. Everything is sent with ``send_columns``,
+one call per entity (never a per-step ``log``); only the static scene uses ``log``.
+
+**Timelines.**
+
+=============== ============================================================================
+``episode``     training episode index E (0-based); an evaluation ``ep_E`` sits at E, the
+                number of training episodes before it
+``step``        slot t = 1..N of a flight (D6)
+``global_step`` E·N + t - 1: monotone over a run, so a latest-at query sees one flight at a
+                time; an evaluation after E episodes shares the window of training episode E
+=============== ============================================================================
+
+**Entities** (metres, z up; ``{E}`` zero-padded to six digits; P = evaluation paths shown):
+
+========================================== =============== ===================== ==========
+entity                                     archetype       timelines             rows
+========================================== =============== ===================== ==========
+``world/plane/{boundary,grid}``            LineStrips3D    static                1
+``world/{gu,start,landing,eave_area}``     Points3D        static                1
+``episodes/{return,avg_secrecy_rate,xi,    Scalars         episode, global_step  1/episode
+landed,steps}``
+``evaluations/{return,avg_secrecy_rate,    Scalars         episode, global_step  1/eval.
+landing_rate}`` (means over all paths)
+``training/episode_{E}/{uav,eave}``        Points3D        episode, step,        N
+                                                           global_step
+``training/episode_{E}/path``              LineStrips3D    same                  1
+(UAV path at H, eave path on the ground)
+``training/episode_{E}/{reward,            Scalars         step, global_step     N
+secrecy_rate}``
+``evaluation/ep_{E}/...``                  as training, P instances per row (one per path)
+``top/ground/...``                         Points2D/LineStrips2D copies of the scene, the
+                                           paths and the positions, for the top-down view
+========================================== =============== ===================== ==========
+
+Flight entities are cleared (recursive ``Clear``) at global_step (E+1)·N and, on the episode
+timeline, where the next shown flight of the same kind starts, so scrubbing shows one flight;
+the last training flight and the last evaluation are never cleared. On the ``step`` timeline
+all shown flights overlay.
+"""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .config import RunConfig
+from .mdp import Tables, eave_grid, uav_grid
+from .storage import atomic_path
+
+APPLICATION_ID = "secure-uav-qlearning"
+#: Namespace of the deterministic recording ids (uuid5 of the run's name, run and seed).
+RECORDING_NAMESPACE = uuid.UUID("6f3c1d2e-5b7a-4c89-9e0f-2a1b3c4d5e6f")
+DEFAULT_EVERY = 1000
+DEFAULT_PATHS = 5
+
+EPISODE_SCALARS = ("return", "avg_secrecy_rate", "xi", "landed", "steps")
+EVAL_SCALARS = ("return", "avg_secrecy_rate", "landing_rate")
+STEP_FIELDS = ("uav_x", "uav_y", "eave_x", "eave_y", "reward", "secrecy_rate")
+
+UAV_COLOR = (31, 119, 180)
+EAVE_COLOR = (214, 39, 40)
+GU_COLOR = (44, 160, 44)
+LANDING_COLOR = (148, 103, 189)
+START_COLOR = (127, 127, 127)
+GRID_COLOR = (190, 190, 190)
+#: Per-path colours of evaluation flights (tab10 without the UAV blue and eave red).
+PATH_COLORS = np.array([(255, 127, 14), (31, 119, 180), (148, 103, 189), (140, 86, 75),
+                        (227, 119, 194), (188, 189, 34), (23, 190, 207), (44, 160, 44)],
+                       dtype=np.uint8)
+POINT_RADIUS, LINE_RADIUS = 1.4, 0.35  # [m], view defaults for flights
+
+
+@dataclass
+class Flights:
+    """Step arrays of n flights of N slots each, all (n, N) in slot order (D6).
+
+    Positions in metres (UAV at altitude H, eave on the ground); ``reward`` is r_t received on
+    arriving in slot t (0 in slot 1), ``secrecy_rate`` is R_sec[t] of Eq. (7) [bit/s/Hz].
+    """
+
+    uav_x: np.ndarray
+    uav_y: np.ndarray
+    eave_x: np.ndarray
+    eave_y: np.ndarray
+    reward: np.ndarray
+    secrecy_rate: np.ndarray
+
+    def __post_init__(self):
+        shape = np.shape(self.uav_x)
+        for name in STEP_FIELDS:
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.ndim != 2 or arr.shape != shape:
+                raise ValueError(f"Flights.{name}: expected shape {shape}, got {arr.shape}")
+            setattr(self, name, arr)
+
+    def __len__(self) -> int:
+        return self.uav_x.shape[0]
+
+    @property
+    def n_slots(self) -> int:
+        return self.uav_x.shape[1]
+
+    def take(self, rows) -> "Flights":
+        return Flights(**{k: getattr(self, k)[rows] for k in STEP_FIELDS})
+
+    @classmethod
+    def from_indices(cls, tables: Tables, uav, eave, reward, secrecy) -> "Flights":
+        """From grid point indices (EpisodeChunk / Rollouts layout, see :mod:`replication.mdp`)."""
+        ux, uy = tables.uav.xy(uav)
+        ex, ey = tables.eave.xy(eave)
+        return cls(ux, uy, ex, ey, reward, secrecy)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, np.ndarray]) -> "Flights":
+        """From a mapping with the :data:`STEP_FIELDS` keys (e.g. ``data.load_steps``)."""
+        missing = [k for k in STEP_FIELDS if k not in data]
+        if missing:
+            raise ValueError(f"step arrays lack {', '.join(missing)}")
+        return cls(**{k: data[k] for k in STEP_FIELDS})
+
+
+# ----------------------------------------------------------------------------- naming
+
+def recording_id(cfg: RunConfig, selection: str = "") -> str:
+    """Deterministic recording id: uuid5 of ``name/run/seed`` (plus a selection tag)."""
+    e = cfg.experiment
+    key = f"{e.name}/{e.run}/seed={e.seed}" + (f"/{selection}" if selection else "")
+    return str(uuid.uuid5(RECORDING_NAMESPACE, key))
+
+
+def _digits(cfg: RunConfig) -> int:
+    return max(6, len(str(cfg.learning.episodes)))
+
+
+def training_entity(cfg: RunConfig, episode: int) -> str:
+    return f"training/episode_{episode:0{_digits(cfg)}d}"
+
+
+def evaluation_entity(cfg: RunConfig, train_episode: int) -> str:
+    return f"evaluation/ep_{train_episode:0{_digits(cfg)}d}"
+
+
+TOP = "top/ground"  # 2D copies; the y-flip transform lives on this entity
+
+
+# ----------------------------------------------------------------------------- blueprint
+
+def blueprint(cfg: RunConfig):
+    """Default layout: 3D scene and top-down view on the left, time series on the right
+    (per-episode curves and per-step series in two tabs); the time panel starts on
+    ``episode``."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    s = cfg.scenario
+    half = s.plane_size_m / 2
+    h = s.altitude_m
+    scene3d = rrb.Spatial3DView(
+        name="3D scene", origin="/",
+        contents=["+ /world/**", "+ /training/**", "+ /evaluation/**"],
+        eye_controls=rrb.EyeControls3D(position=(-1.9 * half, -2.6 * half, 2.2 * h),
+                                       look_target=(0.0, 0.0, 0.35 * h), eye_up=(0.0, 0.0, 1.0)),
+        line_grid=rrb.LineGrid3D(visible=False),
+        defaults=[rr.Points3D.from_fields(radii=POINT_RADIUS),
+                  rr.LineStrips3D.from_fields(radii=LINE_RADIUS)])
+    margin = 0.08 * half
+    top = rrb.Spatial2DView(
+        name="top-down (x right, y up)", origin="/top",
+        visual_bounds=rrb.VisualBounds2D(x_range=(-half - margin, half + margin),
+                                         y_range=(-half - margin, half + margin)),
+        defaults=[rr.Points2D.from_fields(radii=POINT_RADIUS),
+                  rr.LineStrips2D.from_fields(radii=LINE_RADIUS)])
+
+    whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                  end=rrb.TimeRangeBoundary.infinite()))
+
+    def series(name, *contents, axis_x=None):
+        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"+ /{c}" for c in contents],
+                                  plot_legend=rrb.PlotLegend(visible=False), axis_x=axis_x)
+
+    per_episode = rrb.Vertical(
+        series("episodic return", "episodes/return", "evaluations/return", axis_x=whole),
+        series("average secrecy rate Eq. (8) [bit/s/Hz]", "episodes/avg_secrecy_rate",
+               "evaluations/avg_secrecy_rate", axis_x=whole),
+        series("ξ, landed, landing rate", "episodes/xi", "episodes/landed",
+               "evaluations/landing_rate", axis_x=whole),
+        series("decisions per episode", "episodes/steps", axis_x=whole),
+        name="per episode")
+    per_step = rrb.Vertical(
+        series("reward r_t", "training/**/reward", "evaluation/**/reward"),
+        series("secrecy rate R_sec[t] [bit/s/Hz]", "training/**/secrecy_rate",
+               "evaluation/**/secrecy_rate"),
+        name="per step")
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(scene3d, top, row_shares=[3, 2]),
+                       rrb.Tabs(per_episode, per_step), column_shares=[3, 2]),
+        rrb.TimePanel(timeline="episode", expanded=True),
+        collapse_panels=True)
+
+
+# ----------------------------------------------------------------------------- static scene
+
+def log_scene(rec, cfg: RunConfig) -> None:
+    """Static geometry (Sec. II, IV): the plane and its grid, GU, start, landing, eave area."""
+    import rerun as rr
+
+    s = cfg.scenario
+    half, h = s.plane_size_m / 2, s.altitude_m
+    coords = uav_grid(s).coords
+    ecoords = eave_grid(s).coords
+    square = np.array([(-half, -half), (half, -half), (half, half), (-half, half), (-half, -half)])
+    lines = [np.array([(c, -half), (c, half)]) for c in coords] + [
+        np.array([(-half, c), (half, c)]) for c in coords]
+    eave_area = np.array([(x, y) for x in ecoords for y in ecoords])
+    start, landing = np.array(s.uav_start_m), np.array(s.landing_m)
+
+    def z(a, height):
+        a = np.asarray(a, dtype=np.float64).reshape(-1, 2)
+        return np.column_stack([a, np.full(len(a), height)])
+
+    rr.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, recording=rec)
+    rr.log("world/plane/boundary",
+           rr.LineStrips3D([z(square, 0.0), z(square, h)], colors=[(90, 90, 90), GRID_COLOR],
+                           radii=0.3, labels=["ground plane 100 m x 100 m", f"flight plane H = {h:g} m"],
+                           show_labels=False),
+           static=True, recording=rec)
+    rr.log("world/plane/grid", rr.LineStrips3D([z(l, 0.0) for l in lines], colors=GRID_COLOR,
+                                               radii=0.08), static=True, recording=rec)
+    rr.log("world/gu", rr.Points3D([(0.0, 0.0, 0.0)], colors=GU_COLOR, radii=2.0, labels="GU"),
+           static=True, recording=rec)
+    rr.log("world/start", rr.Points3D(z(start, h), colors=START_COLOR, radii=1.6, labels="start"),
+           static=True, recording=rec)
+    rr.log("world/landing", rr.Points3D(z(landing, h), colors=LANDING_COLOR, radii=2.0,
+                                        labels="landing"), static=True, recording=rec)
+    rr.log("world/eave_area", rr.Points3D(z(eave_area, 0.0), colors=(240, 150, 150), radii=0.5),
+           static=True, recording=rec)
+
+    # Top-down copies. 2D views draw y downwards: flip it once on TOP (hover shows true metres).
+    rr.log(TOP, rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]]), static=True,
+           recording=rec)
+    rr.log(f"{TOP}/world/plane/boundary", rr.LineStrips2D([square], colors=(90, 90, 90), radii=0.3,
+                                                           draw_order=1.0),
+           static=True, recording=rec)
+    rr.log(f"{TOP}/world/plane/grid", rr.LineStrips2D(lines, colors=GRID_COLOR, radii=0.08,
+                                                       draw_order=0.0),
+           static=True, recording=rec)
+    rr.log(f"{TOP}/world/gu", rr.Points2D([(0.0, 0.0)], colors=GU_COLOR, radii=2.0, labels="GU",
+                                          draw_order=40.0), static=True, recording=rec)
+    rr.log(f"{TOP}/world/start", rr.Points2D([start], colors=START_COLOR, radii=1.6,
+                                             labels="start", draw_order=40.0),
+           static=True, recording=rec)
+    rr.log(f"{TOP}/world/landing", rr.Points2D([landing], colors=LANDING_COLOR, radii=2.0,
+                                               labels="landing", draw_order=40.0),
+           static=True, recording=rec)
+    rr.log(f"{TOP}/world/eave_area", rr.Points2D(eave_area, colors=(240, 150, 150), radii=0.5,
+                                                 draw_order=2.0), static=True, recording=rec)
+    for entity, name in [("episodes/return", "return"), ("evaluations/return", "greedy return"),
+                         ("episodes/avg_secrecy_rate", "R_sec avg"),
+                         ("evaluations/avg_secrecy_rate", "greedy R_sec avg"),
+                         ("episodes/xi", "ξ"), ("episodes/landed", "landed"),
+                         ("evaluations/landing_rate", "greedy landing rate"),
+                         ("episodes/steps", "decisions")]:
+        rr.log(entity, rr.SeriesLines(names=name), static=True, recording=rec)
+
+
+# ----------------------------------------------------------------------------- scalars
+
+def _index(name: str, values) -> object:
+    import rerun as rr
+
+    return rr.TimeColumn(name, sequence=np.asarray(values, dtype=np.int64))
+
+
+def log_episode_scalars(rec, summary: pd.DataFrame, n_slots: int) -> int:
+    """Per-episode scalars (:data:`EPISODE_SCALARS`) of every row of ``summary`` on the
+    ``episode`` and ``global_step`` timelines: one ``send_columns`` per scalar. Returns rows."""
+    import rerun as rr
+
+    if len(summary) == 0:
+        return 0
+    ep = summary["episode"].to_numpy(np.int64)
+    indexes = [_index("episode", ep), _index("global_step", ep * n_slots)]
+    for name in EPISODE_SCALARS:
+        values = summary[name].to_numpy().astype(np.float64)
+        rec.send_columns(f"episodes/{name}", indexes=indexes,
+                         columns=rr.Scalars.columns(scalars=values))
+    return len(ep)
+
+
+def log_evaluation_scalars(rec, train_episode, ret, avg_secrecy_rate, landing_rate,
+                           n_slots: int) -> None:
+    """Greedy-evaluation means (over all paths) at episode E = ``train_episode`` (arrays)."""
+    import rerun as rr
+
+    ep = np.asarray(train_episode, dtype=np.int64)
+    if ep.size == 0:
+        return
+    indexes = [_index("episode", ep), _index("global_step", ep * n_slots)]
+    for name, values in zip(EVAL_SCALARS, (ret, avg_secrecy_rate, landing_rate)):
+        rec.send_columns(f"evaluations/{name}", indexes=indexes,
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
+
+
+# ----------------------------------------------------------------------------- flights
+
+def _log_flight(rec, entity: str, episode: int, flights: Flights, altitude: float, colors,
+                clear_episode: int | None, clear: bool) -> None:
+    """One entity tree for P >= 1 flights that share episode E (P instances per row)."""
+    import rerun as rr
+
+    p, n = flights.uav_x.shape
+    step = np.arange(1, n + 1, dtype=np.int64)
+    gstep = episode * n + step - 1
+    flight_idx = [_index("episode", np.full(n, episode)), _index("step", step),
+                  _index("global_step", gstep)]
+    scalar_idx = [_index("step", step), _index("global_step", gstep)]
+    once_idx = [_index("episode", [episode]), _index("step", [1]), _index("global_step", [gstep[0]])]
+    lengths = np.full(n, p)
+
+    # (n, p) step-major, so a row holds the P flights' values at one slot; radii come from
+    # the views' defaults (see blueprint), draw order from the archetypes' defaults
+    ux, uy = flights.uav_x.T.reshape(-1), flights.uav_y.T.reshape(-1)
+    ex, ey = flights.eave_x.T.reshape(-1), flights.eave_y.T.reshape(-1)
+    uav2, eave2 = np.column_stack([ux, uy]), np.column_stack([ex, ey])
+    uav3 = np.column_stack([uav2, np.full(n * p, altitude)])
+    eave3 = np.column_stack([eave2, np.zeros(n * p)])
+    uav_colors = np.tile(colors, (n, 1))
+    red = np.asarray([EAVE_COLOR], np.uint8)
+    eave_colors = np.tile(red, (n * p, 1))
+    uav_path = np.stack([flights.uav_x, flights.uav_y,
+                         np.full_like(flights.uav_x, altitude)], axis=-1)  # (p, n, 3)
+    eave_path = np.stack([flights.eave_x, flights.eave_y, np.zeros_like(flights.eave_x)], axis=-1)
+    strips3 = [*uav_path, *eave_path]
+    strips2 = [a[:, :2] for a in strips3]
+    path_colors = np.concatenate([colors, np.tile(red, (p, 1))])
+    top = f"{TOP}/{entity}"
+
+    def points(archetype, pos, cols):
+        return archetype.columns(positions=pos, colors=cols).partition(lengths)
+
+    send = rec.send_columns
+    send(f"{entity}/uav", indexes=flight_idx, columns=points(rr.Points3D, uav3, uav_colors))
+    send(f"{top}/uav", indexes=flight_idx, columns=points(rr.Points2D, uav2, uav_colors))
+    send(f"{entity}/eave", indexes=flight_idx, columns=points(rr.Points3D, eave3, eave_colors))
+    send(f"{top}/eave", indexes=flight_idx, columns=points(rr.Points2D, eave2, eave_colors))
+    send(f"{entity}/path", indexes=once_idx, columns=rr.LineStrips3D.columns(
+        strips=strips3, colors=path_colors).partition([2 * p]))
+    send(f"{top}/path", indexes=once_idx, columns=rr.LineStrips2D.columns(
+        strips=strips2, colors=path_colors).partition([2 * p]))
+    send(f"{entity}/reward", indexes=scalar_idx, columns=rr.Scalars.columns(
+        scalars=flights.reward.T.reshape(-1)).partition(lengths))
+    send(f"{entity}/secrecy_rate", indexes=scalar_idx, columns=rr.Scalars.columns(
+        scalars=flights.secrecy_rate.T.reshape(-1)).partition(lengths))
+
+    if clear:
+        idx = [_index("global_step", [gstep[-1] + 1])]
+        if clear_episode is not None:
+            idx.append(_index("episode", [clear_episode]))
+        for root in (entity, top):
+            rec.send_columns(root, indexes=idx, columns=rr.Clear.columns(is_recursive=[True]))
+
+
+def log_training_flights(rec, cfg: RunConfig, episodes: Sequence[int], flights: Flights) -> None:
+    """Training flights, one entity tree per episode (``training/episode_{E}``).
+
+    ``episodes`` (n,) ascending episode indices, ``flights`` their (n, N) step arrays.
+    """
+    episodes = np.asarray(episodes, dtype=np.int64)
+    if len(episodes) != len(flights):
+        raise ValueError(f"{len(episodes)} episode indices for {len(flights)} flights")
+    color = np.asarray([UAV_COLOR], np.uint8)
+    for i, ep in enumerate(episodes):  # one loop over episodes; the steps go in as columns
+        last = i == len(episodes) - 1
+        _log_flight(rec, training_entity(cfg, int(ep)), int(ep), flights.take([i]),
+                    cfg.scenario.altitude_m, color,
+                    clear_episode=None if last else int(episodes[i + 1]), clear=not last)
+
+
+def log_evaluation_flights(rec, cfg: RunConfig,
+                           evaluations: Sequence[tuple[int, Flights]]) -> None:
+    """Greedy rollouts after E training episodes, one entity tree per evaluation
+    (``evaluation/ep_{E}``) holding its P paths as P instances (colours by path index)."""
+    for i, (ep, flights) in enumerate(evaluations):
+        last = i == len(evaluations) - 1
+        colors = PATH_COLORS[np.arange(len(flights)) % len(PATH_COLORS)]
+        _log_flight(rec, evaluation_entity(cfg, int(ep)), int(ep), flights,
+                    cfg.scenario.altitude_m, colors,
+                    clear_episode=None if last else int(evaluations[i + 1][0]), clear=not last)
+
+
+# ----------------------------------------------------------------------------- files
+
+@dataclass
+class RecordingStats:
+    path: Path
+    episodes: int  #: rows of per-episode scalars
+    training_flights: int
+    evaluations: int
+    bytes: int
+
+
+def write_recording(rrd_path: str | Path, cfg: RunConfig, *, summary: pd.DataFrame,
+                    training: tuple[Sequence[int], Flights] | None = None,
+                    evaluations: Sequence[tuple[int, Flights]] = (),
+                    eval_summary: pd.DataFrame | None = None,
+                    selection: str = "", name: str | None = None) -> RecordingStats:
+    """Write one ``.rrd`` (atomically): scene, per-episode scalars of ``summary``, the given
+    training flights and evaluations, evaluation means from ``eval_summary`` (columns
+    ``train_episode, return, avg_secrecy_rate, landing_rate``) and the default blueprint."""
+    import rerun as rr
+
+    n = cfg.scenario.n_slots
+    rrd_path = Path(rrd_path)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(cfg, selection),
+                             send_properties=False)
+    with atomic_path(rrd_path) as tmp:
+        rec.save(tmp, default_blueprint=blueprint(cfg))
+        rec.send_recording_name(name or f"{cfg.experiment.name}/{cfg.experiment.run}"
+                                + (f" [{selection}]" if selection else ""))
+        log_scene(rec, cfg)
+        rows = log_episode_scalars(rec, summary, n)
+        if eval_summary is not None and len(eval_summary):
+            log_evaluation_scalars(rec, eval_summary["train_episode"], eval_summary["return"],
+                                   eval_summary["avg_secrecy_rate"],
+                                   eval_summary["landing_rate"], n)
+        if training is not None and len(training[0]):
+            log_training_flights(rec, cfg, *training)
+        if evaluations:
+            log_evaluation_flights(rec, cfg, evaluations)
+        rec.flush()
+        rec.disconnect()
+    return RecordingStats(path=rrd_path, episodes=rows,
+                          training_flights=0 if training is None else len(training[0]),
+                          evaluations=len(evaluations), bytes=rrd_path.stat().st_size)
+
+
+def sampled_episodes(total: int, every: int) -> np.ndarray:
+    """Training episodes shown in a run's default recording: 0, K, 2K, ... and the last."""
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    eps = np.arange(0, total, every, dtype=np.int64)
+    if total and eps[-1] != total - 1:
+        eps = np.append(eps, total - 1)
+    return eps
+
+
+def sampled_evaluations(train_episodes: Iterable[int], every: int) -> list[int]:
+    """Evaluations shown: those after a multiple of K episodes, and the last one."""
+    eps = sorted(int(e) for e in train_episodes)
+    keep = [e for e in eps if e % every == 0]
+    if eps and (not keep or keep[-1] != eps[-1]):
+        keep.append(eps[-1])
+    return keep
+
+
+def evaluation_means(per_path: pd.DataFrame) -> pd.DataFrame:
+    """Per-evaluation means over paths (``train_episode, return, avg_secrecy_rate,
+    landing_rate``) from a per-(train_episode, path) table with ``landed``."""
+    if per_path is None or len(per_path) == 0:
+        return pd.DataFrame(columns=["train_episode", *EVAL_SCALARS])
+    df = per_path.assign(landed=per_path["landed"].astype(np.float64))
+    g = df.groupby("train_episode", sort=True)
+    return pd.DataFrame({"train_episode": g.size().index.to_numpy(np.int64),
+                         "return": g["return"].mean().to_numpy(),
+                         "avg_secrecy_rate": g["avg_secrecy_rate"].mean().to_numpy(),
+                         "landing_rate": g["landed"].mean().to_numpy()})
+
+
+# ----------------------------------------------------------------------------- in memory
+
+class FlightSampler:
+    """``train(on_chunk=...)`` callback keeping the step arrays of the episodes in ``episodes``
+    (e.g. :func:`sampled_episodes`) as metres; :meth:`flights` returns them."""
+
+    def __init__(self, tables: Tables, episodes: Iterable[int]):
+        self.tables = tables
+        self.wanted = np.unique(np.asarray(list(episodes), dtype=np.int64))
+        self._eps: list[np.ndarray] = []
+        self._parts: list[Flights] = []
+
+    def __call__(self, chunk, state=None) -> None:
+        rows = self.wanted[(self.wanted >= chunk.first_episode)
+                           & (self.wanted < chunk.first_episode + len(chunk))]
+        if len(rows):
+            i = rows - chunk.first_episode
+            self._eps.append(rows)
+            self._parts.append(Flights.from_indices(self.tables, chunk.uav[i], chunk.eave[i],
+                                                    chunk.reward[i], chunk.secrecy[i]))
+
+    def flights(self) -> tuple[np.ndarray, Flights]:
+        if not self._parts:
+            n = self.tables.n_slots
+            empty = np.zeros((0, n))
+            return np.zeros(0, np.int64), Flights(*(empty,) * len(STEP_FIELDS))
+        return np.concatenate(self._eps), Flights(**{
+            k: np.concatenate([getattr(f, k) for f in self._parts]) for k in STEP_FIELDS})
+
+
+def write_result_recording(rrd_path: str | Path, result, sampler: FlightSampler | None = None,
+                           every: int = DEFAULT_EVERY, paths: int = DEFAULT_PATHS
+                           ) -> RecordingStats:
+    """A run's recording from an in-memory :class:`replication.train.TrainResult` (training
+    flights from ``sampler``, fed through ``train(on_chunk=sampler)``)."""
+    cfg = result.config
+    tables = sampler.tables if sampler is not None else None
+    evals = []
+    if result.evaluations:
+        from .mdp import build_tables
+
+        tables = tables or build_tables(cfg)
+        keep = set(sampled_evaluations([e for e, _ in result.evaluations], every))
+        for ep, ro in result.evaluations:
+            if ep in keep:
+                k = min(paths, len(ro.ret))
+                evals.append((ep, Flights.from_indices(tables, ro.uav[:k], ro.eave[:k],
+                                                       ro.reward[:k], ro.secrecy[:k])))
+    per_path = pd.DataFrame({
+        "train_episode": np.concatenate([np.full(len(ro.ret), ep, np.int64)
+                                         for ep, ro in result.evaluations] or [[]]),
+        "return": np.concatenate([ro.ret for _, ro in result.evaluations] or [[]]),
+        "avg_secrecy_rate": np.concatenate([ro.avg_secrecy for _, ro in result.evaluations]
+                                           or [[]]),
+        "landed": np.concatenate([ro.landed for _, ro in result.evaluations] or [[]])})
+    return write_recording(rrd_path, cfg, summary=result.summary,
+                           training=sampler.flights() if sampler is not None else None,
+                           evaluations=evals, eval_summary=evaluation_means(per_path))
+
+
+# ----------------------------------------------------------------------------- from MCAP
+
+def default_rrd_path(mcap_path: str | Path) -> Path:
+    return Path(mcap_path).with_suffix(".rrd")
+
+
+def steps_cadence(log_steps: str) -> int:
+    """Episodes with step arrays in a dataset: ``all`` -> 1, ``every:K`` -> K, ``none`` -> 0."""
+    if log_steps == "none":
+        return 0
+    if log_steps.startswith("every:"):
+        return int(log_steps[len("every:"):])
+    return 1
+
+
+def logged_episodes(total: int, log_steps: str) -> np.ndarray:
+    """The training episodes whose step arrays a dataset holds (e % K == 0 for every:K)."""
+    k = steps_cadence(log_steps)
+    return np.arange(0, total, k, dtype=np.int64) if k else np.zeros(0, np.int64)
+
+
+def shown_episodes(total: int, log_steps: str, every: int) -> np.ndarray:
+    """Training flights of the default recording: every ``every``-th episode among those with
+    step arrays (thinned to the dataset's cadence), and the last of them."""
+    k = steps_cadence(log_steps)
+    if not k or not total:
+        return np.zeros(0, np.int64)
+    if k == 1:
+        return sampled_episodes(total, every)
+    have = logged_episodes(total, log_steps)
+    eps = have[::max(1, round(every / k))]
+    return eps if eps[-1] == have[-1] else np.append(eps, have[-1])
+
+
+def _run_meta(mcap_path: Path) -> tuple[RunConfig, int, str]:
+    from . import data
+
+    info = data.run_info(mcap_path)
+    cfg = data.load_config(mcap_path)
+    return cfg, int(info.get("episodes", cfg.learning.episodes)), str(info.get("log_steps", "all"))
+
+
+def write_run_recording(mcap_path: str | Path, rrd_path: str | Path | None = None,
+                        every: int = DEFAULT_EVERY, paths: int = DEFAULT_PATHS
+                        ) -> RecordingStats:
+    """The default recording of a run's MCAP dataset: every episode's scalars, the training
+    flights of episodes 0, K, 2K, ... and the last (among those with step arrays), and the first
+    ``paths`` eave paths of the evaluations after multiples of K episodes (and of the last one).
+    Written next to the .mcap unless ``rrd_path`` is given."""
+    from . import data
+
+    mcap_path = Path(mcap_path)
+    rrd_path = Path(rrd_path) if rrd_path is not None else default_rrd_path(mcap_path)
+    cfg, total, log_steps = _run_meta(mcap_path)
+    summary = data.load_episodes(mcap_path)
+    shown = shown_episodes(len(summary), log_steps, every)
+    training = (shown, Flights.from_mapping(data.load_steps(mcap_path, shown))) if len(shown) \
+        else None
+    per_path = data.load_evaluations(mcap_path)
+    evals = evaluation_flights(mcap_path, sampled_evaluations(
+        per_path["train_episode"].unique(), every), paths)
+    return write_recording(rrd_path, cfg, summary=summary, training=training,
+                           evaluations=evals, eval_summary=evaluation_means(per_path))
+
+
+def evaluation_flights(mcap_path: str | Path, train_episodes: Sequence[int],
+                       paths: int) -> list[tuple[int, Flights]]:
+    """The first ``paths`` eave paths of each listed evaluation, as Flights (metres).
+
+    ``data.load_evaluation_steps`` re-reads the MCAP summary and decompresses a whole
+    evaluation chunk per call (~0.1 s: 20 s for a paper-scale run's 200 evaluations), so this
+    decodes every evaluation chunk once through the reader's internals, and falls back to the
+    public per-evaluation call if those change.
+    """
+    from . import data
+
+    eps = sorted({int(e) for e in train_episodes})
+    if not eps:
+        return []
+    try:
+        found = _evaluation_steps_batched(Path(mcap_path), eps, paths)
+    except (AttributeError, TypeError, ImportError):  # reader internals changed: public API
+        found = {e: Flights.from_mapping(data.load_evaluation_steps(mcap_path, e)).take(
+            slice(0, paths)) for e in eps}
+    return [(e, found[e]) for e in eps]
+
+
+def _evaluation_steps_batched(mcap_path: Path, eps: list[int], paths: int) -> dict:
+    from . import data
+
+    ns = data.NS_PER_EPISODE
+    times = np.asarray(eps, np.int64) * ns
+    parts: dict[int, list] = {e: [] for e in eps}
+    with data._open(mcap_path) as run:
+        if "/evaluation" not in run.topics:
+            raise run.error("the run has no evaluations")
+        for ci in run.chunks("/evaluation", times):
+            chunk = run.chunk_data(ci)
+            starts, lengths, ltimes = run.messages(chunk, "/evaluation")
+            keep = np.isin(ltimes, times)
+            starts, lengths = starts[keep], lengths[keep]
+            if not len(starts):
+                continue
+            # pass 1: scalar fields only (train_episode, path); pass 2: steps of the chosen rows
+            head = data._alloc(run, len(starts), False)
+            data._run_decoder(run, chunk, starts, lengths, np.arange(len(starts)), False, head)
+            ep_of, path_of = head[0][:, 1], head[0][:, 2]
+            chosen = np.flatnonzero(path_of < paths)
+            rows = np.full(len(starts), -1, np.int64)
+            rows[chosen] = np.arange(len(chosen))
+            bufs = data._alloc(run, len(chosen), True)
+            data._run_decoder(run, chunk, starts, lengths, rows, True, bufs)
+            ints, _, has, out_int, out_flt = bufs
+            if not has.all():
+                bad = int(ints[~has][0, 1])
+                raise run.error(f"evaluation after {bad} episodes has no step arrays")
+            for e in np.unique(ep_of[chosen]):
+                r = np.flatnonzero(ints[:, 1] == e)
+                parts[int(e)].append((ints[r, 2], out_int[:, r], out_flt[:, r]))
+        out = {}
+        for e in eps:
+            if not parts[e]:
+                raise run.error(f"no evaluation after {e} episodes")
+            path_idx = np.concatenate([p[0] for p in parts[e]])
+            order = np.argsort(path_idx, kind="stable")
+            oi = np.concatenate([p[1] for p in parts[e]], axis=1)[:, order]
+            of = np.concatenate([p[2] for p in parts[e]], axis=1)[:, order]
+            out[e] = Flights(uav_x=oi[0], uav_y=oi[1], eave_x=oi[2], eave_y=oi[3],
+                             reward=of[0], secrecy_rate=of[1])
+    return out
+
+
+def write_episodes_recording(mcap_path: str | Path, rrd_path: str | Path, start: int, stop: int,
+                             paths: int = DEFAULT_PATHS) -> RecordingStats:
+    """A recording of training episodes ``start <= E < stop`` of a run: the scalars of exactly
+    those episodes, the flights of those that have step arrays, and the evaluations made after
+    them (``start < E <= stop``)."""
+    from . import data
+
+    mcap_path = Path(mcap_path)
+    cfg, total, log_steps = _run_meta(mcap_path)
+    if not 0 <= start < stop <= total:
+        raise data.DatasetError(f"{mcap_path}: episodes {start}:{stop} are out of range (the "
+                                f"run has episodes 0..{total - 1})")
+    episodes = np.arange(start, stop, dtype=np.int64)
+    summary = data.load_episodes(mcap_path, episodes=episodes)
+    with_steps = np.intersect1d(episodes, logged_episodes(total, log_steps))
+    training = (with_steps, Flights.from_mapping(data.load_steps(mcap_path, with_steps))) \
+        if len(with_steps) else None
+    per_path = data.load_evaluations(mcap_path)
+    per_path = per_path[(per_path["train_episode"] > start) & (per_path["train_episode"] <= stop)]
+    evals = evaluation_flights(mcap_path, per_path["train_episode"].unique(), paths)
+    return write_recording(rrd_path, cfg, summary=summary, training=training,
+                           evaluations=evals, eval_summary=evaluation_means(per_path),
+                           selection=f"episodes {start}:{stop}")
