@@ -11,13 +11,13 @@ s_L of Sec. III-A: once there the UAV hovers until slot N. With ``absorbing_land
 optima solve problem (9) literally (the UAV may pass through the landing point and leave again,
 as long as it is there at slot N).
 
-| policy               | information used                                | function |
-|----------------------|-------------------------------------------------|----------|
-| straight line        | none (fixed trajectory)                         | :func:`straight_line` |
-| fly-hover-fly (BET)  | eave stationary distribution                    | :func:`fly_hover_fly` |
-| open-loop optimum    | eave start + random-walk model, no observations | :func:`open_loop_optimum` |
-| online optimum       | model + current eave position (like Q-learning) | :func:`online_optimum` |
-| clairvoyant optimum  | the whole eave path in advance (upper bound)    | :func:`clairvoyant_optimum` |
+| policy              | information used                        | function                 |
+|---------------------|-----------------------------------------|--------------------------|
+| straight line       | none (fixed trajectory)                 | ``straight_line``        |
+| fly-hover-fly (BET) | eave stationary distribution            | ``fly_hover_fly``        |
+| open-loop optimum   | walk model and eave start, no sightings | ``open_loop_optimum``    |
+| online optimum      | walk model + current eave position      | ``online_optimum``       |
+| clairvoyant optimum | the whole eave path (an upper bound)    | ``clairvoyant_optimum``  |
 
 The eave's random walk (D8) is the (E, E) matrix of :func:`eave_transition`: each of the five
 moves of ``tables.eave_next`` with probability 1/5.

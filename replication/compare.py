@@ -6,13 +6,13 @@ seed are a training run's own streams, :func:`replication.train.seed_streams`).
 
 **Learners** (:class:`Learner`). ``q_learning`` is Algorithm 1 with the run config as given.
 ``q_time_aware`` adds the slot index to the state (D10). ``q_secrecy_weighted`` weights R_sec by
-``w`` in Eq. (17) next to the unchanged shaping terms (by default ``w`` =
-:func:`matched_secrecy_weight`, which scales the largest secrecy reward to the largest ζ/d_u); it is expressed with the existing config
-fields, without touching the kernel: Q-learning (Eq. (15)), ξ-greedy (Eq. (18)) and the greedy
-policy (Eq. (14)) are equivariant under scaling every reward and q0 by the same positive factor,
-so ``w R_sec + r_au + r_f`` is learned exactly as ``R_sec + (r_au + r_f) / w``, i.e. with r_pen,
-r_f, ζ, η and q0 divided by w (:func:`secrecy_weighted`). The Q-table comes out divided by w;
-trajectories are the same. ``q_time_aware_secrecy_weighted`` combines both changes.
+``w`` in Eq. (17) next to the unchanged shaping terms (by default ``w`` is
+:func:`matched_secrecy_weight`: the largest w R_sec equals the largest ζ/d_u). It is expressed
+with the existing config fields, without touching the kernel: Q-learning (Eq. (15)), ξ-greedy
+(Eq. (18)) and the greedy policy (Eq. (14)) are equivariant under scaling every reward and q0 by
+the same positive factor, so ``w R_sec + r_au + r_f`` is learned exactly as
+``R_sec + (r_au + r_f) / w``, i.e. with r_pen, r_f, ζ, η and q0 divided by w
+(:func:`secrecy_weighted`). The Q-table comes out divided by w; trajectories are the same. ``q_time_aware_secrecy_weighted`` combines both changes.
 
 **Exact columns.** ``exact_avg_secrecy_rate`` / ``exact_landing_rate`` are expectations over the
 eave's walk without path sampling (:func:`replication.baselines.policy_expectation` and

@@ -1,11 +1,12 @@
 """Figures of the baseline comparison (ours, beyond the paper). Each function takes data and
 returns a Figure; none trains, reads or writes files (save with :func:`replication.figures.save`).
 
-| function                 | shows |
-|--------------------------|-------|
-| ``trajectories_figure``  | optimal (online, clairvoyant) and learned trajectories on one eave path |
-| ``secrecy_maps``         | R_sec (Eq. (7)) over the plane for a fixed eave point, and its expectation under the eave's stationary distribution (where hovering pays) |
-| ``comparison_bars``      | the :func:`replication.compare.compare` table: Eq. (8) rate with 95 % intervals |
+| function                | shows                                                              |
+|-------------------------|--------------------------------------------------------------------|
+| ``trajectories_figure`` | optimal (online, clairvoyant) and learned flights on one eave path |
+| ``secrecy_maps``        | R_sec (Eq. (7)) for a fixed eave point, and its expectation under  |
+|                         | the eave's stationary distribution (where hovering pays)           |
+| ``comparison_bars``     | the ``compare`` table: Eq. (8) rate with 95 % intervals            |
 """
 
 from __future__ import annotations
