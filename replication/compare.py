@@ -12,7 +12,8 @@ with the existing config fields, without touching the kernel: Q-learning (Eq. (1
 (Eq. (18)) and the greedy policy (Eq. (14)) are equivariant under scaling every reward and q0 by
 the same positive factor, so ``w R_sec + r_au + r_f`` is learned exactly as
 ``R_sec + (r_au + r_f) / w``, i.e. with r_pen, r_f, ζ, η and q0 divided by w
-(:func:`secrecy_weighted`). The Q-table comes out divided by w; trajectories are the same. ``q_time_aware_secrecy_weighted`` combines both changes.
+(:func:`secrecy_weighted`). The Q-table comes out divided by w; trajectories are the same.
+``q_time_aware_secrecy_weighted`` combines both changes.
 
 **Exact columns.** ``exact_avg_secrecy_rate`` / ``exact_landing_rate`` are expectations over the
 eave's walk without path sampling (:func:`replication.baselines.policy_expectation` and
