@@ -32,9 +32,6 @@ import numpy as np
 
 from .mdp import N_ACTIONS, Tables
 
-NEG_INF = -np.inf
-
-
 # ----------------------------------------------------------------------------- scoring
 
 @dataclass(frozen=True)

@@ -20,10 +20,11 @@ eave's walk without path sampling (:func:`replication.baselines.policy_expectati
 :func:`~replication.baselines.trajectory_expectation`; per-seed means for learners); the
 clairvoyant optimum has none (NaN).
 
-**Intervals.** ``ci_low`` / ``ci_high`` are 95 % percentile-bootstrap intervals
-(``scipy.stats.bootstrap``) of the mean: over paths for the baselines and for a learner trained
-with one seed; over the per-seed means (each over the same P paths) for a learner trained with
-several seeds, so that the interval reflects the spread between training runs.
+**Intervals.** ``ci_low`` / ``ci_high`` are 95 % bootstrap intervals of the mean
+(:func:`replication.analysis.bootstrap_ci`: ``scipy.stats.bootstrap``, BCa): over paths for the
+baselines and for a learner trained with one seed; over the per-seed means (each over the same P
+paths) for a learner trained with several seeds, so that the interval reflects the spread
+between training runs (with few seeds, a rough one).
 """
 
 from __future__ import annotations
@@ -34,9 +35,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
-
 from . import baselines as B
+from .analysis import bootstrap_ci
 from .config import ConfigError, RunConfig
 from .mdp import Tables, build_tables, sample_eave_paths
 from .train import rollout, train
@@ -152,17 +152,6 @@ def comparison_paths(tables: Tables, n_paths: int, seed: int) -> np.ndarray:
     return sample_eave_paths(tables, n_paths, rng)
 
 
-def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, n_resamples: int = 9999,
-                 level: float = 0.95) -> tuple[float, float]:
-    """Percentile-bootstrap interval of the mean of x (n,); a point for n = 1 or constant x."""
-    x = np.asarray(x, dtype=float)
-    if x.size < 2 or np.ptp(x) == 0:
-        return float(x.mean()), float(x.mean())
-    res = stats.bootstrap((x,), np.mean, confidence_level=level, n_resamples=n_resamples,
-                          method="percentile", vectorized=True, random_state=rng)
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
 @dataclass
 class Comparison:
     """Everything :func:`run_comparison` computed; ``table`` is what :func:`compare` returns."""
@@ -178,13 +167,13 @@ class Comparison:
     timings: dict[str, float] = field(default_factory=dict)  #: seconds per policy
 
 
-def summarize(scores: Mapping[str, Sequence[B.Score]], rng: np.random.Generator,
+def summarize(scores: Mapping[str, Sequence[B.Score]], seed: int = 0,
               n_resamples: int = 9999,
               exact: Mapping[str, Sequence[tuple[float, float]]] | None = None) -> pd.DataFrame:
     """One row per policy (columns :data:`TABLE_COLUMNS`) from per-seed scores.
 
     ``gap_closed = (policy - straight_line) / (online_optimum - straight_line)`` (sampled means,
-    common paths) when both reference rows are present. ``exact[name]`` holds per-seed exact
+    common paths) when both reference rows are present. ``seed`` seeds every row's bootstrap. ``exact[name]`` holds per-seed exact
     expectations (E[Eq. (8)], P(landed)) over the eave's walk, no path sampling (NaN if absent:
     the clairvoyant optimum has none in closed form).
     """
@@ -195,7 +184,7 @@ def summarize(scores: Mapping[str, Sequence[B.Score]], rng: np.random.Generator,
         landed = np.stack([s.landed for s in per_seed])
         slot = np.stack([s.landing_slot for s in per_seed])
         sample = sec[0] if len(per_seed) == 1 else sec.mean(axis=1)
-        lo, hi = bootstrap_ci(sample, rng, n_resamples)
+        _, lo, hi = bootstrap_ci(sample, n_resamples=n_resamples, seed=seed)
         ex = np.array(exact.get(name, [(np.nan, np.nan)]), dtype=float).reshape(-1, 2)
         rows.append({
             "exact_avg_secrecy_rate": float(ex[:, 0].mean()),
@@ -279,8 +268,7 @@ def run_comparison(cfg: RunConfig, n_paths: int = 1000, seed: int = 0,
         timings[lr.name] = time.perf_counter() - t0
     scores = {name: [B.score(tables, tr, paths) for tr in trs]
               for name, trs in trajectories.items()}
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[3])
-    table = summarize(scores, rng, n_resamples, exact)
+    table = summarize(scores, seed, n_resamples, exact)
     return Comparison(tables=tables, paths=paths, trajectories=trajectories, scores=scores,
                       exact=exact, online=online, table=table, seeds=seed_list, timings=timings)
 

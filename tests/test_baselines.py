@@ -374,7 +374,7 @@ def test_figures_build(policies):
     for fig in (F.trajectories_figure(TABLES, CFG.scenario, PATHS[0], trajs),
                 F.secrecy_maps(TABLES, CFG.scenario),
                 F.comparison_bars(C.summarize({"straight_line": [B.score(
-                    TABLES, online["straight_line"], PATHS)]}, np.random.default_rng(0), 99))):
+                    TABLES, online["straight_line"], PATHS)]}, 0, 99))):
         assert isinstance(fig, plt.Figure)
         plt.close(fig)
 
