@@ -173,9 +173,9 @@ def summarize(scores: Mapping[str, Sequence[B.Score]], seed: int = 0,
     """One row per policy (columns :data:`TABLE_COLUMNS`) from per-seed scores.
 
     ``gap_closed = (policy - straight_line) / (online_optimum - straight_line)`` (sampled means,
-    common paths) when both reference rows are present. ``seed`` seeds every row's bootstrap. ``exact[name]`` holds per-seed exact
-    expectations (E[Eq. (8)], P(landed)) over the eave's walk, no path sampling (NaN if absent:
-    the clairvoyant optimum has none in closed form).
+    common paths) when both reference rows are present. ``seed`` seeds every row's bootstrap.
+    ``exact[name]`` holds per-seed exact expectations (E[Eq. (8)], P(landed)) over the eave's
+    walk, no path sampling (NaN if absent: the clairvoyant optimum has none in closed form).
     """
     exact = exact or {}
     rows = []
