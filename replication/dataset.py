@@ -740,11 +740,11 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     return out
 
 
-SAMPLE_EPISODES = 3_000
+SAMPLE_EPISODES = 2_000
 
 
 def sample_config() -> RunConfig:
-    """The committed sample run: default config, 3,000 episodes, experiment/run ``sample``."""
+    """The committed sample run: default config, 2,000 episodes, experiment/run ``sample``."""
     return RunConfig().replace(learning={"episodes": SAMPLE_EPISODES},
                                experiment={"name": "sample", "run": "sample"})
 
