@@ -453,11 +453,10 @@ class _Recorder:
             if self.error is not None:
                 raise self.error
 
-    def close(self, abort: bool = False) -> None:
-        """Stop the writer thread (skipping pending writes if ``abort``)."""
+    def close(self) -> None:
+        """Stop the writer thread after the writes already submitted (on an interruption these
+        still complete, so the last checkpoint reached by training is on disk)."""
         if self.thread is not None:
-            if abort and self.error is None:
-                self.error = _Aborted()
             self.jobs.put(None)
             self.thread.join()
             self.thread = None
@@ -595,10 +594,6 @@ class _Recorder:
         self.stream.sync()
 
 
-class _Aborted(Exception):
-    """Marks the writer thread as stopped by an interruption of the training thread."""
-
-
 def _mcap_version() -> str:
     import mcap
 
@@ -722,7 +717,7 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         steps = int(summary["steps"].sum())
         rec.finish(result.q, metrics, steps)
     except BaseException:
-        rec.close(abort=True)
+        rec.close()
         raise
     finally:
         f.close()

@@ -1,0 +1,177 @@
+"""Atomic output and resuming: a run killed with SIGKILL (a real ``python -m replication train``
+subprocess) or interrupted leaves no file at the final path, and ``--resume`` finishes it with
+bytes identical to an uninterrupted run. Existing outputs are never overwritten silently."""
+
+from __future__ import annotations
+
+import hashlib
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import tomli_w
+from conftest import small_config
+
+from replication import data, dataset
+from replication.data import DatasetError
+from replication.storage import OutputExistsError
+
+#: 12 segments of 10,000 episodes in the small scenario: a few seconds in a subprocess.
+LONG = small_config(120_000, experiment={"eval_every": 1000})
+SHORT = small_config(25_000, experiment={"eval_every": 1000})
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def write_toml(cfg, path: Path) -> Path:
+    path.write_text(tomli_w.dumps(cfg.to_dict()))
+    return path
+
+
+def train_cmd(config: Path, out: Path, *extra) -> list[str]:
+    return [sys.executable, "-m", "replication", "train", "--config", str(config), "--out",
+            str(out), "--no-rrd", "--no-progress", *extra]
+
+
+def cli(config: Path, out: Path, *extra, timeout=300) -> subprocess.CompletedProcess:
+    return subprocess.run(train_cmd(config, out, *extra), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """Uninterrupted runs of LONG and SHORT, written in-process."""
+    out = tmp_path_factory.mktemp("reference")
+    refs = {}
+    for name, cfg in (("long", LONG), ("short", SHORT)):
+        dataset.record_run(cfg, out / name, rrd=False)
+        refs[name] = sha256(out / name / "run.mcap")
+    return refs
+
+
+def _start_and_wait_for_checkpoint(cmd, part: Path, sig: int) -> subprocess.Popen:
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (part / "checkpoint.pkl").exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no checkpoint within 120 s"
+        time.sleep(0.005)
+    proc.send_signal(sig)
+    proc.communicate(timeout=60)
+    return proc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
+def test_killed_subprocess_resumes_byte_identical(tmp_path, reference, sig):
+    config = write_toml(LONG, tmp_path / "long.toml")
+    out = tmp_path / "out"
+    final = out / "run.mcap"
+    part = dataset.partial_dir(LONG, out)
+    proc = _start_and_wait_for_checkpoint(train_cmd(config, out), part, sig)
+    if sig == signal.SIGKILL:
+        assert proc.returncode == -signal.SIGKILL
+    else:
+        assert proc.returncode == 130, proc.stderr
+    assert not final.exists()  # nothing at the final path
+    assert (part / "checkpoint.pkl").exists() and (part / "run.mcap").exists()
+    # without --resume the leftover run is not silently discarded
+    again = cli(config, out)
+    assert again.returncode == 2 and "--resume" in again.stderr
+    assert len(again.stderr.splitlines()) == 1
+    # --resume finishes it, byte-identical to the uninterrupted run
+    done = cli(config, out, "--resume", "--json")
+    assert done.returncode == 0, done.stderr
+    assert sha256(final) == reference["long"]
+    assert not part.exists()
+    assert [p.name for p in out.iterdir()] == ["run.mcap"]
+
+
+@pytest.mark.parametrize("stop_at", [5_000, 10_000, 17_000, 24_000])
+def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_at):
+    """Interrupted before the first checkpoint, right after one, mid-segment, near the end."""
+    orig = dataset._Recorder.on_chunk
+
+    def on_chunk(self, chunk, state):
+        if chunk.first_episode == stop_at:
+            raise KeyboardInterrupt
+        orig(self, chunk, state)
+
+    monkeypatch.setattr(dataset._Recorder, "on_chunk", on_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        dataset.record_run(SHORT, tmp_path, rrd=False)
+    assert not (tmp_path / "run.mcap").exists()
+    monkeypatch.setattr(dataset._Recorder, "on_chunk", orig)
+    result = dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
+    assert sha256(tmp_path / "run.mcap") == reference["short"]
+    assert result["episodes"] == 25_000
+    # the returned metrics cover the whole run, also the part trained before the interruption
+    assert result["steps"] == data.run_info(tmp_path / "run.mcap")["result"]["steps"]
+
+
+def test_resume_without_checkpoint_starts_over(tmp_path, reference):
+    result = dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
+    assert sha256(Path(result["path"])) == reference["short"]
+
+
+def test_resume_refuses_other_config_and_damaged_partials(tmp_path, monkeypatch):
+    orig = dataset._Recorder.on_chunk
+
+    def on_chunk(self, chunk, state):
+        if chunk.first_episode == 12_000:
+            raise KeyboardInterrupt
+        orig(self, chunk, state)
+
+    monkeypatch.setattr(dataset._Recorder, "on_chunk", on_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        dataset.record_run(SHORT, tmp_path, rrd=False)
+    monkeypatch.setattr(dataset._Recorder, "on_chunk", orig)
+    part = dataset.partial_dir(SHORT, tmp_path)
+    # a different config (same run name) is refused, naming the differing field
+    other = SHORT.replace(learning={"alpha": 0.1})
+    with pytest.raises(DatasetError, match="different config.*learning.alpha"):
+        dataset.record_run(other, tmp_path, rrd=False, resume=True)
+    with pytest.raises(DatasetError, match="log_steps"):
+        dataset.record_run(SHORT, tmp_path, rrd=False, resume=True, log_steps="none")
+    # a damaged partial MCAP is refused (CRC of the checkpointed prefix)
+    mcap = part / "run.mcap"
+    raw = bytearray(mcap.read_bytes())
+    raw[1000] ^= 0xFF
+    mcap.write_bytes(bytes(raw))
+    with pytest.raises(DatasetError, match="does not match its checkpoint"):
+        dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
+    # via the CLI: exit 2, one line naming the file
+    config = write_toml(SHORT, tmp_path / "short.toml")
+    proc = cli(config, tmp_path, "--resume")
+    assert proc.returncode == 2
+    assert len(proc.stderr.splitlines()) == 1 and str(mcap) in proc.stderr
+    # --force discards it and starts over
+    proc = cli(config, tmp_path, "--force")
+    assert proc.returncode == 0, proc.stderr
+    assert not part.exists() and (tmp_path / "run.mcap").exists()
+
+
+def test_existing_output_not_overwritten_without_force(tmp_path, capsys):
+    from replication.cli import main
+
+    cfg = small_config(1200)
+    config = write_toml(cfg, tmp_path / "c.toml")
+    out = tmp_path / "out"
+    args = ["train", "--config", str(config), "--out", str(out), "--no-rrd", "--no-progress"]
+    assert main(args) == 0
+    capsys.readouterr()
+    before = sha256(out / "run.mcap")
+    for extra in ([], ["--resume"], ["--seed", "3"]):
+        assert main(args + extra) == 2, extra
+        stdout, stderr = capsys.readouterr()
+        assert "already exists" in stderr and len(stderr.splitlines()) == 1 and stdout == ""
+        assert sha256(out / "run.mcap") == before
+    assert main(args + ["--seed", "3", "--force"]) == 0
+    assert data.load_config(out / "run.mcap").experiment.seed == 3
+    assert not list(out.glob(".*"))  # no temporary files or partial folders left
+    with pytest.raises(OutputExistsError):
+        dataset.record_run(cfg, out, rrd=False)
