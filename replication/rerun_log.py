@@ -74,8 +74,8 @@ LANDING_COLOR = (148, 103, 189)
 START_COLOR = (127, 127, 127)
 GRID_COLOR = (190, 190, 190)
 #: Per-path colours of evaluation flights (tab10 without the UAV blue and eave red).
-PATH_COLORS = np.array([(255, 127, 14), (31, 119, 180), (148, 103, 189), (140, 86, 75),
-                        (227, 119, 194), (188, 189, 34), (23, 190, 207), (44, 160, 44)],
+PATH_COLORS = np.array([(255, 127, 14), (148, 103, 189), (23, 190, 207), (140, 86, 75),
+                        (227, 119, 194), (188, 189, 34), (44, 160, 44), (127, 127, 127)],
                        dtype=np.uint8)
 POINT_RADIUS, LINE_RADIUS = 1.4, 0.35  # [m], view defaults for flights
 
@@ -168,8 +168,9 @@ def blueprint(cfg: RunConfig):
     scene3d = rrb.Spatial3DView(
         name="3D scene", origin="/",
         contents=["+ /world/**", "+ /training/**", "+ /evaluation/**"],
-        eye_controls=rrb.EyeControls3D(position=(-1.9 * half, -2.6 * half, 2.2 * h),
-                                       look_target=(0.0, 0.0, 0.35 * h), eye_up=(0.0, 0.0, 1.0)),
+        eye_controls=rrb.EyeControls3D(position=(-1.5 * half, -2.3 * half, 1.8 * h),
+                                       look_target=(0.0, 0.1 * half, 0.3 * h),
+                                       eye_up=(0.0, 0.0, 1.0)),
         line_grid=rrb.LineGrid3D(visible=False),
         defaults=[rr.Points3D.from_fields(radii=POINT_RADIUS),
                   rr.LineStrips3D.from_fields(radii=LINE_RADIUS)])

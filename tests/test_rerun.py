@@ -211,12 +211,14 @@ def test_view_writes_exactly_the_requested_episodes(run_mcap, tmp_path, capsys):
 
 
 def test_view_default_recording_is_reused(run_mcap, capsys):
-    """Without a selection, view opens <run>.rrd as is when it is newer than the .mcap; other
-    --every / --paths rebuild it."""
+    """Without a selection, view opens <run>.rrd as is when it is newer than the .mcap;
+    --rebuild and other --every / --paths rebuild it."""
     rrd = run_mcap.with_suffix(".rrd")
     mtime = rrd.stat().st_mtime_ns
     assert main(["view", str(run_mcap), "--no-open"]) == 0
     assert "wrote" not in capsys.readouterr().out and rrd.stat().st_mtime_ns == mtime
+    assert main(["view", str(run_mcap), "--rebuild", "--no-open"]) == 0
+    assert "wrote" in capsys.readouterr().out
     assert main(["view", str(run_mcap), "--every", "100", "--no-open"]) == 0
     assert "wrote" in capsys.readouterr().out
     assert flight_roots(chunks_by_entity(rrd), "training") == [

@@ -40,6 +40,8 @@ def register(sub) -> None:
                    help=f"refuse selections of more episodes (default {DEFAULT_MAX_EPISODES})")
     p.add_argument("--out", type=Path, metavar="FILE.rrd",
                    help="where to write the recording (default: next to the .mcap)")
+    p.add_argument("--rebuild", action="store_true",
+                   help="rebuild the default recording even if it is up to date")
     p.add_argument("--no-open", action="store_true", help="only write the recording")
     p.add_argument("--web", action="store_true",
                    help="serve the web viewer at http://127.0.0.1:PORT until interrupted "
@@ -143,7 +145,7 @@ def build(args) -> Path:
     spec = args.episodes or args.episode
     if spec is None:
         out = args.out or rerun_log.default_rrd_path(mcap)
-        if args.out is None and out.exists() and out.stat().st_mtime >= mcap.stat().st_mtime \
+        if args.out is None and not args.rebuild and out.exists() and out.stat().st_mtime >= mcap.stat().st_mtime \
                 and args.every == rerun_log.DEFAULT_EVERY and args.paths == rerun_log.DEFAULT_PATHS:
             data.load_config(mcap)  # still reject a damaged dataset
             return out
