@@ -266,7 +266,7 @@ def _bulk_capable(w) -> bool:
                                        "_Writer__chunk_size", "_Writer__finalize_chunk"))
 
 
-def add_records(w, channel_id: int, blob: bytes, offsets: np.ndarray, log_times: np.ndarray,
+def add_records(w, channel_id: int, blob, offsets: np.ndarray, log_times: np.ndarray,
                 bulk: bool = True) -> None:
     """Add pre-framed MCAP Message records ``blob[offsets[i]:offsets[i+1]]`` (see
     :func:`replication.wire.encode_rollouts`) to writer ``w``.
@@ -285,8 +285,8 @@ def add_records(w, channel_id: int, blob: bytes, offsets: np.ndarray, log_times:
     if not (bulk and _bulk_capable(w)):
         mv = memoryview(blob)
         hdr = wire.MESSAGE_HEADER_BYTES
-        for i, (a, b, t) in enumerate(zip(off[:-1].tolist(), off[1:].tolist(), times.tolist())):
-            seq = int.from_bytes(blob[a + 11:a + 15], "little")
+        for a, b, t in zip(off[:-1].tolist(), off[1:].tolist(), times.tolist()):
+            seq = int.from_bytes(mv[a + 11:a + 15], "little")
             w.add_message(channel_id, t, mv[a + hdr:b], t, seq)
         return
     cb, st = w._Writer__chunk_builder, w._Writer__statistics
@@ -349,8 +349,9 @@ class _Recorder:
         self.summaries: dict[str, list[np.ndarray]] = {k: [] for k in SUMMARY_FIELDS}
         self.eval_msgs: list[tuple[int, bytes, np.ndarray]] = []
         self.eval_seq = 0
-        self.buf = np.zeros(0, np.uint8)
         self.channels: dict[str, int] = {}
+        self.encode_s = 0.0  # time in the numba encoder
+        self.write_s = 0.0  # time in MCAP writes (chunking, zstd, CRCs, checkpoints)
         if threaded:
             self._start_thread()
 
@@ -389,12 +390,12 @@ class _Recorder:
     # ------------------------------------------------------------ train() callbacks
     def _encode(self, key1, key2, key2_double, ret, avg, landed, landing_slot, steps, with_steps,
                 uav, eave, action, reward, secrecy, channel_id, sequence,
-                log_time) -> tuple[bytes, np.ndarray]:
+                log_time) -> tuple[memoryview, np.ndarray]:
         """MCAP Message records of Episode (key2_double) or Evaluation messages."""
+        t0 = time.perf_counter()
         n = len(key1)
-        need = n * wire.max_message_bytes(self.n_slots)
-        if len(self.buf) < need:
-            self.buf = np.zeros(need, np.uint8)
+        # a fresh buffer per batch: the writer thread may still be reading the previous one
+        buf = np.empty(n * wire.max_message_bytes(self.n_slots), np.uint8)
         offsets = np.zeros(n + 1, np.int64)
         f64 = np.float64
         k2 = np.ascontiguousarray(key2, dtype=f64 if key2_double else np.int64)
@@ -412,8 +413,10 @@ class _Recorder:
             np.ascontiguousarray(reward, np.float32).view(np.uint8),
             np.ascontiguousarray(secrecy, np.float32).view(np.uint8), channel_id,
             np.ascontiguousarray(sequence, np.int64), np.ascontiguousarray(log_time, np.int64),
-            self.buf, offsets)
-        return self.buf[:total].tobytes(), offsets
+            buf, offsets)
+        blob = memoryview(buf[:total])
+        self.encode_s += time.perf_counter() - t0
+        return blob, offsets
 
     # ------------------------------------------------------------ writer thread
     # Encoding runs in the training thread; everything that touches the MCAP writer runs, in
@@ -432,7 +435,9 @@ class _Recorder:
                 if job is None:
                     return
                 if self.error is None:
+                    t0 = time.perf_counter()
                     job[0](*job[1:])
+                    self.write_s += time.perf_counter() - t0
             except BaseException as exc:  # noqa: BLE001 - re-raised in the training thread
                 self.error = exc
             finally:
@@ -440,7 +445,9 @@ class _Recorder:
 
     def _submit(self, fn, *args) -> None:
         if self.thread is None:
+            t0 = time.perf_counter()
             fn(*args)
+            self.write_s += time.perf_counter() - t0
             return
         if self.error is not None:
             raise self.error
@@ -582,6 +589,7 @@ class _Recorder:
     def finish(self, q: np.ndarray, metrics: dict, steps: int) -> None:
         self.drain()
         self.close()
+        t0 = time.perf_counter()
         w = self.writer
         suffix, media, data = qtable_bytes(q)
         w.add_attachment(0, self.total * NS_PER_EPISODE, QTABLE_FINAL + suffix, media, data)
@@ -592,6 +600,7 @@ class _Recorder:
                                                     "avg_secrecy_rate", "mean_landing_slot")}})
         w.finish()
         self.stream.sync()
+        self.write_s += time.perf_counter() - t0
 
 
 def _mcap_version() -> str:
@@ -669,7 +678,8 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     ``force`` replaces existing outputs and discards a leftover interrupted run; ``resume``
     continues an interrupted run from its last checkpoint (from scratch if there is none).
     Returns :func:`replication.train.final_metrics` plus ``steps``, ``wall_s``, ``kernel_s``,
-    ``path`` and ``rrd`` (path or None). ``_bulk=False`` writes every message through
+    ``encode_s`` / ``write_s`` (time encoding messages / in MCAP writes, which overlap training
+    in the writer thread), ``path`` and ``rrd`` (path or None). ``_bulk=False`` writes every message through
     ``Writer.add_message`` (slow; for the equivalence test of :func:`add_records`).
     """
     t0 = time.perf_counter()
@@ -723,8 +733,8 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         f.close()
     os.replace(part_mcap, final)
     shutil.rmtree(part, ignore_errors=True)
-    out = {**metrics, "steps": steps, "kernel_s": result.kernel_s, "path": str(final),
-           "rrd": None}
+    out = {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
+           "write_s": rec.write_s, "path": str(final), "rrd": None}
     if rrd_fn is not None:
         if rrd_every is None:
             rrd_fn(final, rrd_path)
