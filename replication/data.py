@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import struct
 import zlib
 from pathlib import Path
@@ -170,10 +171,9 @@ class _Run:
         """The decompressed, CRC-checked records of one chunk, as uint8."""
         import zstandard
 
-        f = self.f
         where = f"chunk at byte {ci.chunk_start_offset}"
-        f.seek(ci.chunk_start_offset)
-        raw = f.read(ci.chunk_length)
+        # pread: thread-safe, chunks are read by a thread pool
+        raw = os.pread(self.f.fileno(), ci.chunk_length, ci.chunk_start_offset)
         if len(raw) != ci.chunk_length or raw[0] != 0x06:
             raise self.error(f"corrupt {where} (truncated or misplaced)")
         try:
@@ -210,6 +210,16 @@ class _Run:
         if k < 0:
             raise self.error("corrupt chunk (malformed records)")
         return starts[:k], lengths[:k], times[:k]
+
+
+def _map_chunks(fn, chunks):
+    """fn over chunk indexes, in order, on a small thread pool when there are several."""
+    if len(chunks) < 4:
+        return [fn(ci) for ci in chunks]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 2)) as pool:
+        return list(pool.map(fn, chunks))
 
 
 @contextlib.contextmanager
@@ -363,13 +373,17 @@ def _load_rollout_steps(run: _Run, topic: str, sel: np.ndarray, n_total: int,
     bufs = _alloc(run, n, True)
     found = np.zeros(n, np.bool_)
     times = np.sort(sel) * NS_PER_EPISODE
-    for ci in (run.chunks(topic, times) if n else []):
+
+    def work(ci):  # decompression, CRC and decoding all release the GIL
         data = run.chunk_data(ci)
         starts, lengths, ltimes = run.messages(data, topic)
         ep = ltimes // NS_PER_EPISODE
         ok = (ep >= 0) & (ep < n_total)
         rows = np.where(ok, lookup[np.clip(ep, 0, max(n_total - 1, 0))], -1)
         _run_decoder(run, data, starts, lengths, rows, True, bufs)
+        return rows
+
+    for rows in _map_chunks(work, run.chunks(topic, times) if n else []):
         found[rows[rows >= 0]] = True
     ints, bits, has, out_int, out_flt = bufs
     if n and not found.all():

@@ -89,6 +89,13 @@ def run(args) -> int:
                             rrd_every=args.rrd_every, rrd=not args.no_rrd)
     except OutputExistsError as exc:
         raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        from ..dataset import partial_dir
+
+        if (partial_dir(cfg, out) / "checkpoint.pkl").exists():
+            sys.stderr.write("replication: the last checkpoint is kept; add --resume to the same "
+                             "command to continue\n")
+        raise
     report = {k: result[k] for k in ("episodes", "final_window", "mean_return", "landing_rate",
                                      "avg_secrecy_rate", "mean_landing_slot", "steps")}
     report = {k: (None if isinstance(v, float) and v != v else v) for k, v in report.items()}
