@@ -679,8 +679,10 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     continues an interrupted run from its last checkpoint (from scratch if there is none).
     Returns :func:`replication.train.final_metrics` plus ``steps``, ``wall_s``, ``kernel_s``,
     ``encode_s`` / ``write_s`` (time encoding messages / in MCAP writes, which overlap training
-    in the writer thread), ``path`` and ``rrd`` (path or None). ``_bulk=False`` writes every message through
-    ``Writer.add_message`` (slow; for the equivalence test of :func:`add_records`).
+    in the writer thread), ``path`` and ``rrd`` (path or None). ``_bulk=False`` writes every
+    message through ``Writer.add_message`` (slow; for the equivalence test of
+    :func:`add_records`). With ``force``, a stale ``<run>.rrd`` of the replaced run is removed when no
+    new one is written.
     """
     t0 = time.perf_counter()
     parse_log_steps(log_steps)
@@ -710,16 +712,17 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     if ck is None:
         f = open(part_mcap, "wb")
         stream = _TrackedFile(f)
-        rec = _Recorder(cfg, tables, log_steps, stream, part, _bulk)
-        rec.start()
-        state = None
     else:
         f = _open_partial_prefix(part_mcap, ck["offset"], ck["crc"])
         stream = _TrackedFile(f, ck["offset"], ck["crc"])
-        rec = _Recorder(cfg, tables, log_steps, stream, part, _bulk)
-        state = rec.restore(ck)
-        del ck
+    rec = _Recorder(cfg, tables, log_steps, stream, part, _bulk)
     try:
+        if ck is None:
+            rec.start()
+            state = None
+        else:
+            state = rec.restore(ck)
+            del ck
         result = train(cfg, on_chunk=rec.on_chunk, on_eval=rec.on_eval, state=state,
                        progress=progress, keep_summary=False)
         summary = rec.summary_frame()
@@ -733,6 +736,9 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         f.close()
     os.replace(part_mcap, final)
     shutil.rmtree(part, ignore_errors=True)
+    stale = final.with_suffix(".rrd")
+    if force and rrd_fn is None and stale.exists():
+        stale.unlink()
     out = {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
            "write_s": rec.write_s, "path": str(final), "rrd": None}
     if rrd_fn is not None:

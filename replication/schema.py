@@ -19,8 +19,8 @@ The equivalent ``.proto`` source (:func:`proto_source` prints it)::
       repeated sint32 uav_y = 9;
       repeated sint32 eave_x = 10;   // eavesdropper position [m]
       repeated sint32 eave_y = 11;
-      repeated sint32 action = 12;   // action taken in slot t (0 static .. 4 down), -1 none (D6, D9)
-      repeated float reward = 13;    // reward r_t received on arriving in slot t, Eq. (17); 0 at t = 1
+      repeated sint32 action = 12;   // action taken in slot t (0 static .. 4 down), -1 none
+      repeated float reward = 13;    // reward r_t on arriving in slot t, Eq. (17); 0 at t = 1
       repeated float secrecy_rate = 14;  // R_sec[t], Eq. (7) [bit/s/Hz]
     }
 
