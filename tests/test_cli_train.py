@@ -156,10 +156,16 @@ def train_args(config, out_dir, *extra):
 
 
 def load_npz(out_dir):
-    files = sorted(out_dir.glob("*.npz"))
+    """The run's stored summary columns, config JSON and final Q-table (from its .mcap)."""
+    from replication import data
+
+    files = sorted(out_dir.glob("*.mcap"))
     assert len(files) == 1, files
-    with np.load(files[0]) as z:
-        return {k: z[k] for k in z.files}
+    ep = data.load_episodes(files[0])
+    out = {c: ep[c].to_numpy() for c in ep.columns}
+    out["config"] = data.load_config(files[0]).to_json()
+    out["q"] = data.load_qtable(files[0])
+    return out
 
 
 def test_json_summary_line(tmp_path, capsys, small_config):
