@@ -86,7 +86,8 @@ SEGMENT_EPISODES = 10_000
 SNAPSHOT_EPISODES = 20_000
 SUMMARY_BLOCK = 1_000
 CHUNK_BYTES = 1 << 20
-COMPRESS_Q_BYTES = 8 << 20
+COMPRESS_Q_BYTES = 8 << 20  #: larger Q attachments are stored zstd-compressed
+SYNC_CHECKPOINT_Q_BYTES = 8 << 20  #: larger Q: checkpoint in the training thread, no copy
 CHECKPOINT_FORMAT = 1
 QTABLE_FINAL = "qtable/final"
 
@@ -527,17 +528,31 @@ class _Recorder:
             "steps": s["steps"].astype(np.int64)})
 
     def _end_segment(self) -> None:
-        """Hand the segment's closing writes, with a snapshot of the training state at its end,
-        to the writer thread."""
+        """Close the segment: its summary blocks, evaluations, Q snapshot (if due) and the
+        checkpoint of the training state at its end.
+
+        Done by the writer thread on a copy of Q; for a Q larger than 8 MiB (the 88 MB
+        time-aware one) the training thread waits for the writer instead and saves Q itself,
+        which is cheaper than copying it.
+        """
         state = self.state
         end = state.episode
         snap = {"episode": end, "xi": state.xi, "rng": state.rng.bit_generator.state,
-                "q": state.q.copy(), "eval_seq": self.eval_seq}
+                "eval_seq": self.eval_seq}
         evals, self.eval_msgs = self.eval_msgs, []
-        self._submit(self._write_segment, self.seg_start, end, self.summary_arrays(), evals, snap)
+        args = (self.seg_start, end, self.summary_arrays(), evals, snap)
         self.seg_start = end
+        if state.q.nbytes <= SYNC_CHECKPOINT_Q_BYTES:
+            self._submit(self._write_segment, *args, state.q.copy())
+            return
+        self._submit(self._write_segment, *args, None)
+        self.drain()
+        t0 = time.perf_counter()
+        self._write_q_and_checkpoint(end, state.q, args[2], snap)
+        self.write_s += time.perf_counter() - t0
 
-    def _write_segment(self, start: int, end: int, s: dict, evals: list, snap: dict) -> None:
+    def _write_segment(self, start: int, end: int, s: dict, evals: list, snap: dict,
+                       q: np.ndarray | None) -> None:
         w = self.writer
         w.flush()
         cls = schema.message_class(schema.EPISODE_SUMMARIES)
@@ -562,14 +577,18 @@ class _Recorder:
                 add_records(w, ch, blob, off, np.full(len(off) - 1, episode * NS_PER_EPISODE),
                             self.bulk)
             w.flush()
-        if self.snap_every and end % self.snap_every == 0 and end < self.total:
-            suffix, media, data = qtable_bytes(snap["q"])
-            t = end * NS_PER_EPISODE
-            w.add_attachment(0, t, snapshot_name(end) + suffix, media, data)
-        if end < self.total:
-            self._checkpoint(s, snap)
+        if q is not None:
+            self._write_q_and_checkpoint(end, q, s, snap)
 
-    def _checkpoint(self, summaries: dict, snap: dict) -> None:
+    def _write_q_and_checkpoint(self, end: int, q: np.ndarray, s: dict, snap: dict) -> None:
+        if self.snap_every and end % self.snap_every == 0 and end < self.total:
+            suffix, media, data = qtable_bytes(q)
+            self.writer.add_attachment(0, end * NS_PER_EPISODE, snapshot_name(end) + suffix,
+                                       media, data)
+        if end < self.total:
+            self._checkpoint(s, snap, q)
+
+    def _checkpoint(self, summaries: dict, snap: dict, q: np.ndarray) -> None:
         self.stream.sync()
         ck = {
             "checkpoint_format": CHECKPOINT_FORMAT,
@@ -577,6 +596,7 @@ class _Recorder:
             "config": self.cfg.to_json(),
             "log_steps": self.log_steps,
             **snap,
+            "q": q,
             "offset": self.stream.pos,
             "crc": self.stream.crc,
             "writer": _writer_state(self.writer),

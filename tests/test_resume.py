@@ -113,6 +113,25 @@ def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_a
     assert result["steps"] == data.run_info(tmp_path / "run.mcap")["result"]["steps"]
 
 
+def test_checkpoint_in_training_thread_same_bytes(tmp_path, reference, monkeypatch):
+    """The large-Q path (checkpoint written by the training thread, no Q copy) changes
+    nothing in the file, and resumes like the other."""
+    monkeypatch.setattr(dataset, "SYNC_CHECKPOINT_Q_BYTES", 0)
+    orig = dataset._Recorder.on_chunk
+
+    def on_chunk(self, chunk, state):
+        if chunk.first_episode == 21_000:
+            raise KeyboardInterrupt
+        orig(self, chunk, state)
+
+    monkeypatch.setattr(dataset._Recorder, "on_chunk", on_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        dataset.record_run(SHORT, tmp_path, rrd=False)
+    monkeypatch.setattr(dataset._Recorder, "on_chunk", orig)
+    dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
+    assert sha256(tmp_path / "run.mcap") == reference["short"]
+
+
 def test_resume_without_checkpoint_starts_over(tmp_path, reference):
     result = dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
     assert sha256(Path(result["path"])) == reference["short"]
