@@ -46,7 +46,20 @@ training state (:class:`~replication.train.TrainState`: Q, generator state, epis
 summaries so far, the byte length and CRC-32 of the MCAP written so far and the MCAP writer's
 bookkeeping. ``resume=True`` checks the prefix against the CRC, cuts the file back to it and
 continues. The writer is deterministic in its calls, so the finished file is byte-identical to
-that of an uninterrupted run; same config and seed give the same bytes.
+that of an uninterrupted run; same config and seed give the same bytes (the ``git_commit``
+metadata aside, which ``REPLICATION_GIT_COMMIT`` can pin).
+
+Speed
+-----
+The numba encoder (:mod:`replication.wire`) turns each training chunk into complete MCAP Message
+records in one buffer; :func:`add_records` appends them to the ``mcap`` writer a chunk at a
+time with the writer's own bookkeeping (byte-identical to one ``Writer.add_message`` per
+message), and all writer calls run in one writer thread, so zstd compression overlaps training.
+``benchmarks/bench_logging.py`` measures a paper-scale run.
+
+The checkpoint and the bulk path use private attributes of ``mcap.writer.Writer`` (mcap 1.6);
+a checkpoint records the mcap version and is refused by another one, and :func:`add_records`
+falls back to ``add_message`` if the attributes are missing.
 """
 
 from __future__ import annotations
