@@ -96,6 +96,10 @@ def test_snapshot_is_the_q_after_that_episode(tmp_path):
                                   ref["snapshots"][20_000])
     np.testing.assert_array_equal(data.load_qtable(tmp_path / "run.mcap"), ref["q"])
     assert data.run_info(tmp_path / "run.mcap")["qtable_snapshots"] == [20_000]
+    # eval_every = 0: no evaluations
+    assert data.load_evaluations(tmp_path / "run.mcap").empty
+    with pytest.raises(DatasetError, match="no evaluations"):
+        data.load_evaluation_steps(tmp_path / "run.mcap")
 
 
 # ----------------------------------------------------------------------------- physics
