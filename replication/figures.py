@@ -76,7 +76,7 @@ def fig2_trajectory(uav_x, uav_y, eave_x, eave_y, scenario, *, title: str | None
         fig.colorbar(sc, ax=ax, label="time slot t", shrink=0.85)
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
     e = (scenario.eave_points - 1) * scenario.eave_spacing_m / 2
-    ins = ax.inset_axes([0.66, 0.03, 0.32, 0.32])
+    ins = ax.inset_axes([0.68, 0.07, 0.29, 0.29])
     jitter = np.linspace(-0.6, 0.6, n)  # separate revisits of the same point a little
     _colored_path(ins, np.asarray(eave_x) + jitter, np.asarray(eave_y) - jitter, cmap="plasma",
                   lw=1.0, norm=norm)
@@ -85,7 +85,7 @@ def fig2_trajectory(uav_x, uav_y, eave_x, eave_y, scenario, *, title: str | None
     ins.set_ylim(-e - 2, e + 2)
     ins.set_xticks([-e, 0, e])
     ins.set_yticks([-e, 0, e])
-    ins.tick_params(labelsize=6)
+    ins.tick_params(labelsize=5, pad=1)
     ins.set_title("eave walk", fontsize=7)
     ins.set_aspect("equal")
     ax.set_title(title or "Greedy UAV trajectory", fontsize=10)
@@ -143,8 +143,9 @@ def fig3_episode_rewards(curves: pd.DataFrame):
 def fig4_secrecy_rate(curves: pd.DataFrame, greedy: pd.DataFrame | None = None):
     """Fig. 4: average secrecy rate (Eq. (8)) per 1000-episode block during training, and, if
     given, of the greedy policy at each evaluation point (``greedy``: alpha, seed, episode,
-    avg_secrecy_rate averaged over the evaluation paths)."""
-    n = 1 if greedy is None else 2
+    avg_secrecy_rate, landing_rate averaged over the evaluation paths) with its landing rate —
+    a rate earned without landing violates (9b)."""
+    n = 1 if greedy is None else 3
     fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4.2), squeeze=False)
     ax = axes[0, 0]
     _band_plot(ax, curves, "avg_secrecy_rate")
@@ -157,6 +158,12 @@ def fig4_secrecy_rate(curves: pd.DataFrame, greedy: pd.DataFrame | None = None):
         ax.set_xlabel("training episodes")
         ax.set_ylabel("average secrecy rate [bit/s/Hz]")
         ax.set_title("greedy policy on the fixed evaluation paths", fontsize=10)
+        ax = axes[0, 2]
+        _band_plot(ax, greedy, "landing_rate")
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel("landing rate by slot N, (9b)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_title("greedy policy: fraction of paths that land", fontsize=10)
     fig.tight_layout()
     return fig
 

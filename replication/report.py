@@ -171,26 +171,74 @@ def dataframe_markdown(df: pd.DataFrame, floatfmt: str = ".4f") -> str:
 
 # ---------------------------------------------------------------- the whole report
 
+def secrecy_geometry(cfg=None) -> dict:
+    """Where hovering pays: expected R_sec (Eq. (7)) under the eave's stationary distribution
+    directly above the GU, and at the best grid point; and the largest R_sec anywhere."""
+    from . import baselines
+    from .config import RunConfig
+    from .mdp import build_tables
+
+    cfg = cfg or RunConfig()
+    t = build_tables(cfg)
+    exp = baselines.expected_secrecy(t)
+    gu = t.uav.index(0.0, 0.0)
+    best = baselines.hover_point(t)  # the fly-hover-fly point (ties broken as documented there)
+    bx, by = t.uav.xy(best)
+    return {"above_gu": float(exp[gu]), "best": float(exp[best]), "best_xy": (float(bx), float(by)),
+            "max_rsec": float(t.secrecy.max()), "max_rd": float(t.r_d.max()),
+            "r_f": cfg.reward.r_f}
+
+
+def greedy_final(ctx) -> pd.DataFrame:
+    """Greedy-policy landing rate and secrecy at the last evaluation, mean over seeds, per α."""
+    from . import results
+
+    g = results.greedy_curves(ctx)
+    last = g[g["episode"] == g["episode"].max()]
+    return last.groupby("alpha")[["landing_rate", "avg_secrecy_rate"]].mean()
+
+
 def compute_claims(ctx) -> list[Claim]:
+    """C1-C4 with verdicts, and reasons/notes built from the same data."""
     from . import results
 
     curves = results.learning_curves(ctx)
-    claims = [claim_c1(results.fig2_behaviour(ctx)), claim_c2(curves), claim_c3(curves),
-              claim_c4(curves)]
-    reasons = {
-        "C1": "the state has no time index (D10) and secrecy near the GU is poor because the "
-              "eavesdropper roams there (see the comparison's secrecy maps): flights either "
-              "leave straight for the landing point or hover over the GU with no signal for "
-              "when to leave; see the calibration heatmap for the two regimes",
-        "C2": "landing depends on the unreported ζ, η, q0 (D3-D5); near the setting that shows "
-              "the Fig. 2 behaviour some seeds keep hovering and never land",
-        "C3": "with the calibrated rewards the ordering of α is not what the paper reports",
-        "C4": "see C3; the secrecy rate is a tiny part of the reward (R_sec ≤ 0.4 bit/s/Hz "
-              "against ζ/d_u up to ζ/50 and r_f = 3000), so it is not what the learner optimises",
-    }
-    for c in claims:
-        if c.verdict != "reproduced":
-            c.reason = reasons[c.id]
+    beh = results.fig2_behaviour(ctx)
+    claims = [claim_c1(beh), claim_c2(curves), claim_c3(curves), claim_c4(curves)]
+    geo = secrecy_geometry()
+    gf = greedy_final(ctx)
+    greedy_land = ", ".join(f"α={a:g}: {r.landing_rate:.0%}" for a, r in gf.iterrows())
+    late_land = _late(curves, "landing_rate", LAND_BLOCKS).groupby("alpha")["landing_rate"].mean()
+    land_txt = ", ".join(f"α={a:g}: {v:.0%}" for a, v in late_land.items())
+    scale = (f"R_sec never exceeds {geo['max_rsec']:.2f} bit/s/Hz per slot, against up to "
+             f"{geo['max_rd']:.0f} per slot from ζ/d_u and r_f = {geo['r_f']:g} once")
+    c1, c2, c3, c4 = claims
+    if c1.verdict != "reproduced":
+        landed = beh["landed"]
+        c1.reason = (
+            f"{beh['all'].mean():.0%} of the greedy flights show all three parts and "
+            f"{landed.mean():.0%} land at all (mean landing slot "
+            f"{beh.loc[landed, 'landing_slot'].mean():.0f}). The paper's state has no time index "
+            "(D10), so a greedy policy cannot hover for a while and then leave on time; and the "
+            "GU's vicinity is where the eavesdropper roams, so secrecy there is poor: under the "
+            f"eave's stationary distribution E[R_sec] is {geo['above_gu']:.3f} bit/s/Hz above "
+            f"the GU against {geo['best']:.3f} at ({geo['best_xy'][0]:g}, "
+            f"{geo['best_xy'][1]:g}) m (secrecy_maps figure). The calibration heatmap shows the "
+            "behaviour only in a narrow band between flying straight and never landing")
+    if c2.verdict != "reproduced":
+        c2.reason = (f"training episodes land on {land_txt} over the last 10,000 episodes, and "
+                     f"the final greedy policies on {greedy_land} of the evaluation paths; the "
+                     "episodic reward is high mainly through ζ/d_u while hovering near the GU, "
+                     f"not through r_f ({scale})")
+    if c3.verdict != "reproduced":
+        c3.reason = ("at least one of the two differences has a 95 % interval that includes or "
+                     "lies below 0 (see the evidence column)")
+    c4_note = (f"the final greedy policies land on {greedy_land} of the evaluation paths; a "
+               "secrecy rate earned without landing violates (9b)")
+    if c4.verdict != "reproduced":
+        c4.reason = f"{scale}, so it is not what the learner optimises; {c4_note}"
+    else:
+        c4.reason = f"note: {c4_note}"
     return claims
 
 
@@ -231,8 +279,9 @@ def build_markdown(ctx, base: Path | None = None) -> str:
         "",
     ]
     for c in claims:
-        out.append(f"- **{c.id} ({c.figure}) — {c.verdict}.** The paper: {c.statement}."
-                   + (f" Why not: {c.reason}." if c.reason else ""))
+        why = "" if not c.reason else (f" {c.reason[0].upper()}{c.reason[1:]}." if
+                                        c.reason.startswith("note") else f" Why not: {c.reason}.")
+        out.append(f"- **{c.id} ({c.figure}) — {c.verdict}.** The paper: {c.statement}." + why)
     gap = _comparison_summary(ctx)
     if gap:
         out += ["", gap]
@@ -305,13 +354,20 @@ def comparison_sentence(table: pd.DataFrame) -> str:
     if not learners:
         return ""
     opt = t.loc["online_optimum", "avg_secrecy_rate"]
+    paper = [p for p in learners if p.startswith("q_paper")]
+    best_paper = max(paper, key=lambda p: t.loc[p, "avg_secrecy_rate"]) if paper else None
     parts = [f"{p}: {t.loc[p, 'avg_secrecy_rate']:.4f} ({100 * t.loc[p, 'gap_closed']:.0f} % of "
-             "the straight-line-to-optimum gap closed)" for p in learners]
-    return (f"- **Distance from the optimum.** The exact online optimum of problem (9) reaches "
-            f"{opt:.4f} bit/s/Hz and the clairvoyant bound "
+             f"the gap, lands on {t.loc[p, 'landing_rate']:.0%} of paths)" for p in learners]
+    head = (f"- **Distance from the optimum.** The exact online optimum of problem (9) reaches "
+            f"{opt:.4f} bit/s/Hz (lands on every path) and the clairvoyant bound "
             f"{t.loc['clairvoyant_optimum', 'avg_secrecy_rate']:.4f}; flying straight gives "
-            f"{t.loc['straight_line', 'avg_secrecy_rate']:.4f}. Learners: " + "; ".join(parts)
-            + ".")
+            f"{t.loc['straight_line', 'avg_secrecy_rate']:.4f}.")
+    if best_paper:
+        head += (f" The paper's learner reaches at best {t.loc[best_paper, 'avg_secrecy_rate']:.4f}"
+                 f" ({best_paper}), {t.loc[best_paper, 'avg_secrecy_rate'] / opt:.0%} of the "
+                 "online optimum.")
+    return head + " A rate earned by a policy that does not land violates (9b). Learners: " + \
+        "; ".join(parts) + "."
 
 
 def _comparison_section(ctx, base) -> list[str]:
