@@ -40,7 +40,17 @@ secrecy_rate}``
 Flight entities are cleared (recursive ``Clear``) at global_step (E+1)·N and, on the episode
 timeline, where the next shown flight of the same kind starts, so scrubbing shows one flight;
 the last training flight and the last evaluation are never cleared. On the ``step`` timeline
-all shown flights overlay.
+all shown flights overlay. On the episode timeline a flight's UAV and eave show their final
+(slot N) positions, on step / global_step the positions in that slot.
+
+**Blueprint** (:func:`blueprint`): 3D scene over the top-down view (``top/``, y flipped by a
+static transform on ``top/ground`` so north is up) on the left; on the right two tabs of time
+series, "per episode" (return, Eq. (8) secrecy rate, ξ / landed / landing rate, decisions) and
+"per step" (r_t, R_sec[t]); the time panel opens on ``episode``.
+
+**Ids.** Recording ids are uuid5 of the run's name/run/seed (and the episode selection), so
+two recordings of the same data compare equal with ``rerun rrd compare``; the bytes differ
+(chunk ids are time-based).
 """
 
 from __future__ import annotations
@@ -205,7 +215,8 @@ def blueprint(cfg: RunConfig):
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(scene3d, top, row_shares=[3, 2]),
                        rrb.Tabs(per_episode, per_step), column_shares=[3, 2]),
-        rrb.TimePanel(timeline="episode", expanded=True),
+        rrb.TimePanel(timeline="episode", state="collapsed"),  # the streams tree of
+        # thousands of flight entities costs the viewer more than it shows
         collapse_panels=True)
 
 
