@@ -54,7 +54,8 @@ Speed
 The numba encoder (:mod:`replication.wire`) turns each training chunk into complete MCAP Message
 records in one buffer; :func:`add_records` appends them to the ``mcap`` writer a chunk at a
 time with the writer's own bookkeeping (byte-identical to one ``Writer.add_message`` per
-message), and all writer calls run in one writer thread, so zstd compression overlaps training.
+message). Optionally (:data:`WRITER_THREAD`) all writer calls run in one writer thread, so zstd
+compression overlaps training; the bytes are the same either way.
 ``benchmarks/bench_logging.py`` measures a paper-scale run.
 
 The checkpoint and the bulk path use private attributes of ``mcap.writer.Writer`` (mcap 1.6);
@@ -102,6 +103,10 @@ CHUNK_BYTES = 1 << 20
 COMPRESS_Q_BYTES = 8 << 20  #: larger Q attachments are stored zstd-compressed
 SYNC_CHECKPOINT_Q_BYTES = 8 << 20  #: larger Q: checkpoint in the training thread, no copy
 CHECKPOINT_FORMAT = 1
+#: Run the MCAP writes in a writer thread (zstd then overlaps training). Off by default: on the
+#: shared 2-core machine, with other processes running, the GIL hand-offs between the kernel and
+#: the writer cost more than the overlap gains (benchmarks/bench_logging.py --thread compares).
+WRITER_THREAD = False
 QTABLE_FINAL = "qtable/final"
 
 #: summary columns as stored in the EpisodeSummaries message, with their DataFrame names
@@ -345,7 +350,7 @@ class _Recorder:
     """Receives train() callbacks and writes the MCAP; owns the segment/checkpoint logic."""
 
     def __init__(self, cfg: RunConfig, tables: Tables, log_steps: str, stream: _TrackedFile,
-                 part: Path, bulk: bool = True, threaded: bool = True):
+                 part: Path, bulk: bool = True, threaded: bool | None = None):
         self.bulk = bulk
         self.thread: threading.Thread | None = None
         self.cfg, self.tables, self.log_steps = cfg, tables, log_steps
@@ -366,7 +371,7 @@ class _Recorder:
         self.channels: dict[str, int] = {}
         self.encode_s = 0.0  # time in the numba encoder
         self.write_s = 0.0  # time in MCAP writes (chunking, zstd, CRCs, checkpoints)
-        if threaded:
+        if WRITER_THREAD if threaded is None else threaded:
             self._start_thread()
 
     # ------------------------------------------------------------ file start / resume
@@ -544,7 +549,7 @@ class _Recorder:
         """Close the segment: its summary blocks, evaluations, Q snapshot (if due) and the
         checkpoint of the training state at its end.
 
-        Done by the writer thread on a copy of Q; for a Q larger than 8 MiB (the 88 MB
+        With a writer thread, it works on a copy of Q; for a Q larger than 8 MiB (the 88 MB
         time-aware one) the training thread waits for the writer instead and saves Q itself,
         which is cheaper than copying it.
         """
@@ -555,6 +560,9 @@ class _Recorder:
         evals, self.eval_msgs = self.eval_msgs, []
         args = (self.seg_start, end, self.summary_arrays(), evals, snap)
         self.seg_start = end
+        if self.thread is None:  # in-line writes: Q as it is
+            self._submit(self._write_segment, *args, state.q)
+            return
         if state.q.nbytes <= SYNC_CHECKPOINT_Q_BYTES:
             self._submit(self._write_segment, *args, state.q.copy())
             return

@@ -276,14 +276,12 @@ def test_same_seed_same_bytes_other_seed_differs(tmp_path, run):
 
 
 def test_bulk_records_and_writer_thread_do_not_change_bytes(tmp_path, run, monkeypatch):
-    """add_records == one Writer.add_message per message; threaded == in-line writes."""
+    """add_records == one Writer.add_message per message; writer thread == in-line writes."""
     dataset.record_run(CFG, tmp_path / "plain", rrd=False, _bulk=False)
     assert sha256(tmp_path / "plain" / "run.mcap") == sha256(run["path"])
-    init = dataset._Recorder.__init__
-    monkeypatch.setattr(dataset._Recorder, "__init__",
-                        lambda self, *a, **k: init(self, *a, **{**k, "threaded": False}))
-    dataset.record_run(CFG, tmp_path / "inline", rrd=False)
-    assert sha256(tmp_path / "inline" / "run.mcap") == sha256(run["path"])
+    monkeypatch.setattr(dataset, "WRITER_THREAD", not dataset.WRITER_THREAD)
+    dataset.record_run(CFG, tmp_path / "other", rrd=False)
+    assert sha256(tmp_path / "other" / "run.mcap") == sha256(run["path"])
 
 
 def test_snapshots_and_time_aware_final_only(tmp_path):

@@ -91,9 +91,11 @@ def test_killed_subprocess_resumes_byte_identical(tmp_path, reference, sig):
     assert [p.name for p in out.iterdir()] == ["run.mcap"]
 
 
+@pytest.mark.parametrize("thread", [False, True], ids=["inline", "writer-thread"])
 @pytest.mark.parametrize("stop_at", [5_000, 10_000, 17_000, 24_000])
-def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_at):
+def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_at, thread):
     """Interrupted before the first checkpoint, right after one, mid-segment, near the end."""
+    monkeypatch.setattr(dataset, "WRITER_THREAD", thread)
     orig = dataset._Recorder.on_chunk
 
     def on_chunk(self, chunk, state):
@@ -114,8 +116,9 @@ def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_a
 
 
 def test_checkpoint_in_training_thread_same_bytes(tmp_path, reference, monkeypatch):
-    """The large-Q path (checkpoint written by the training thread, no Q copy) changes
-    nothing in the file, and resumes like the other."""
+    """With the writer thread, the large-Q path (checkpoint written by the training thread, no
+    Q copy) changes nothing in the file, and resumes like the other."""
+    monkeypatch.setattr(dataset, "WRITER_THREAD", True)
     monkeypatch.setattr(dataset, "SYNC_CHECKPOINT_Q_BYTES", 0)
     orig = dataset._Recorder.on_chunk
 
