@@ -90,7 +90,7 @@ def main() -> None:
     print(f"  kernel:                  {r['kernel_s']:6.2f} s")
     print(f"  encode (numba):          {r['encode_s']:6.2f} s")
     where = "writer thread" if args.thread else "in line"
-    print(f"  MCAP write ({where}): {r['write_s']:6.2f} s")
+    print(f"  {'MCAP write (' + where + '):':<24} {r['write_s']:6.2f} s")
     print(f"file: {size / 1e6:.1f} MB, {size / n:.0f} bytes per episode")
     print(f"read back: {len(df)} episode summaries in {read_s:.3f} s, {len(ev)} evaluation "
           f"rollouts in {eval_read_s:.3f} s")
