@@ -21,8 +21,13 @@ fields skipped) and report malformed input through a negative return code.
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
+
+if sys.byteorder != "little":  # float arrays are copied as raw machine bytes
+    raise ImportError("replication.wire assumes a little-endian machine")
 
 WT_VARINT, WT_FIXED64, WT_LEN, WT_FIXED32 = 0, 1, 2, 5
 N_SCALARS = 8  #: scalar field numbers 1..7 (index 0 unused)
