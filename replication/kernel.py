@@ -24,6 +24,9 @@ import numba
 import numpy as np
 
 N_ACT = 5
+# error_model="numpy": no zero-division checks in the hot loop (no divisor here can be zero:
+# x / ξ only runs when x < ξ, and N - 1 - s >= 1); the arithmetic itself is unchanged.
+JIT = dict(cache=True, error_model="numpy")
 EAVE_DIGITS = 10
 EAVE_BASE_POW = 5 ** EAVE_DIGITS
 
@@ -31,7 +34,7 @@ EAVE_BASE_POW = 5 ** EAVE_DIGITS
 # The helpers take (Q, t, u, e) and index scalars: slicing Q[t, u, e] would create an array view,
 # whose reference counting costs more than the rest of a step.
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def _max_q(Q, t, u, e):
     """max_a Q(s, a), the bootstrap term of Eq. (15)."""
     best = Q[t, u, e, 0]
@@ -41,7 +44,7 @@ def _max_q(Q, t, u, e):
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def _argmax_first(Q, t, u, e):
     """Eq. (14) with ties to the lowest action index (evaluation, D12)."""
     best = 0
@@ -51,7 +54,7 @@ def _argmax_first(Q, t, u, e):
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def _argmax_random(Q, t, u, e, rng):
     """Eq. (14) with ties broken uniformly at random (training, D12)."""
     best = Q[t, u, e, 0]
@@ -76,7 +79,7 @@ def _argmax_random(Q, t, u, e, rng):
     return arg  # unreachable
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def _arrival_reward(un, en, off, s, secrecy, r_d, d_l, n_slots, eta, r_pen):
     """Eqs. (16)-(17) for a non-landing arrival in array slot s+1 (paper slot t+1 = s+2).
 
@@ -88,7 +91,7 @@ def _arrival_reward(un, en, off, s, secrecy, r_d, d_l, n_slots, eta, r_pen):
     return r
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
                 start, landing, eave_start, n_slots,
                 alpha, gamma, eta, r_pen, r_f, xi, xi_step, xi_f,
@@ -183,7 +186,7 @@ def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
     return xi
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def greedy_rollouts(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
                     start, landing, n_slots, eta, r_pen, r_f, eave_paths,
                     out_uav, out_action, out_reward, out_secrecy,
