@@ -294,3 +294,20 @@ def save_config(cfg: RunConfig, path: str | Path) -> None:
         p.write_text(tomli_w.dumps(cfg.to_dict()))
     else:
         p.write_text(cfg.to_json() + "\n")
+
+
+def field_docs(cls) -> dict[str, str]:
+    """The docstring written under each field of a config dataclass (for CLI help)."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for stmt, nxt in zip(body, body[1:]):
+        if (isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name)
+                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)):
+            docs[stmt.target.id] = " ".join(nxt.value.value.split())
+    return docs

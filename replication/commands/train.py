@@ -34,9 +34,16 @@ def register(sub) -> None:
                        description="Train one run of Algorithm 1 (Q-learning trajectory design) "
                                    "and write its MCAP dataset.")
     p.add_argument("--config", type=Path, help="run config (.toml or .json); flags override it")
-    for flag, (_, _, typ) in OVERRIDES.items():
+    from .. import config as C
+
+    docs = {sec: C.field_docs(typ) for sec, typ in (
+        ("learning", C.LearningConfig), ("reward", C.RewardConfig),
+        ("experiment", C.ExperimentConfig))}
+    for flag, (section, fld, typ) in OVERRIDES.items():
+        default = getattr(getattr(C.RunConfig(), section), fld)
         p.add_argument(f"--{flag.replace('_', '-')}", dest=flag, type=typ, default=None,
-                       metavar=typ.__name__.upper())
+                       metavar=typ.__name__.upper(),
+                       help=f"{docs[section].get(fld, '')} (default {default})".replace("%", "%%"))
     p.add_argument("--time-aware", action="store_true", default=None,
                    help="add the slot index to the state (extension, D10)")
     p.add_argument("--out", type=Path, default=None,
