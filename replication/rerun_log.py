@@ -33,15 +33,17 @@ landing_rate}`` (means over all paths)
 ``training/episode_{E}/{reward,            Scalars         step, global_step     N
 secrecy_rate}``
 ``evaluation/ep_{E}/...``                  as training, P instances per row (one per path)
-``top/ground/...``                         Points2D/LineStrips2D copies of the scene, the
-                                           paths and the positions, for the top-down view
+``top/ground/world/...``                   2D copy         static                1
+``top/ground/{training,evaluation}/        Points2D,       episode, step,        N/flight
+{uav,eave,path}`` (one entity per kind)    LineStrips2D    global_step
 ========================================== =============== ===================== ==========
 
-Flight entities are cleared (recursive ``Clear``) at global_step (E+1)·N and, on the episode
+3D flight entities are cleared (recursive ``Clear``) at global_step (E+1)·N and, on the episode
 timeline, where the next shown flight of the same kind starts, so scrubbing shows one flight;
 the last training flight and the last evaluation are never cleared. On the ``step`` timeline
-all shown flights overlay. On the episode timeline a flight's UAV and eave show their final
-(slot N) positions, on step / global_step the positions in that slot.
+all shown flights overlay in 3D, while the top-down view shows the last one (see
+:func:`_log_top`). On the episode timeline a flight's UAV and eave show their final (slot N)
+positions, on step / global_step the positions in that slot.
 
 **Blueprint** (:func:`blueprint`): 3D scene over the top-down view (``top/``, y flipped by a
 static transform on ``top/ground`` so north is up) on the left; on the right two tabs of time
@@ -325,9 +327,31 @@ def log_evaluation_scalars(rec, train_episode, ret, avg_secrecy_rate, landing_ra
 
 # ----------------------------------------------------------------------------- flights
 
+def _step_major(flights: Flights, altitude: float | None):
+    """(N·P, 2 or 3) positions of UAV and eave, row-major by slot (a row = one slot's P
+    flights); with ``altitude`` the UAV gets z = H and the eave z = 0."""
+    ux, uy = flights.uav_x.T.reshape(-1), flights.uav_y.T.reshape(-1)
+    ex, ey = flights.eave_x.T.reshape(-1), flights.eave_y.T.reshape(-1)
+    if altitude is None:
+        return np.column_stack([ux, uy]), np.column_stack([ex, ey])
+    return (np.column_stack([ux, uy, np.full(len(ux), altitude)]),
+            np.column_stack([ex, ey, np.zeros(len(ex))]))
+
+
+def _strips(flights: Flights, altitude: float | None) -> list[np.ndarray]:
+    """The P UAV paths then the P eave paths, each (N, 2 or 3)."""
+    if altitude is None:
+        uav = np.stack([flights.uav_x, flights.uav_y], axis=-1)
+        eave = np.stack([flights.eave_x, flights.eave_y], axis=-1)
+    else:
+        uav = np.stack([flights.uav_x, flights.uav_y, np.full_like(flights.uav_x, altitude)], -1)
+        eave = np.stack([flights.eave_x, flights.eave_y, np.zeros_like(flights.eave_x)], -1)
+    return [*uav, *eave]
+
+
 def _log_flight(rec, entity: str, episode: int, flights: Flights, altitude: float, colors,
                 clear_episode: int | None, clear: bool) -> None:
-    """One entity tree for P >= 1 flights that share episode E (P instances per row)."""
+    """One 3D entity tree for P >= 1 flights that share episode E (P instances per row)."""
     import rerun as rr
 
     p, n = flights.uav_x.shape
@@ -336,78 +360,112 @@ def _log_flight(rec, entity: str, episode: int, flights: Flights, altitude: floa
     flight_idx = [_index("episode", np.full(n, episode)), _index("step", step),
                   _index("global_step", gstep)]
     scalar_idx = [_index("step", step), _index("global_step", gstep)]
-    once_idx = [_index("episode", [episode]), _index("step", [1]), _index("global_step", [gstep[0]])]
+    once_idx = [_index("episode", [episode]), _index("step", [1]),
+                _index("global_step", [gstep[0]])]
     lengths = np.full(n, p)
-
-    # (n, p) step-major, so a row holds the P flights' values at one slot; radii come from
-    # the views' defaults (see blueprint), draw order from the archetypes' defaults
-    ux, uy = flights.uav_x.T.reshape(-1), flights.uav_y.T.reshape(-1)
-    ex, ey = flights.eave_x.T.reshape(-1), flights.eave_y.T.reshape(-1)
-    uav2, eave2 = np.column_stack([ux, uy]), np.column_stack([ex, ey])
-    uav3 = np.column_stack([uav2, np.full(n * p, altitude)])
-    eave3 = np.column_stack([eave2, np.zeros(n * p)])
-    uav_colors = np.tile(colors, (n, 1))
+    uav3, eave3 = _step_major(flights, altitude)
     red = np.asarray([EAVE_COLOR], np.uint8)
-    eave_colors = np.tile(red, (n * p, 1))
-    uav_path = np.stack([flights.uav_x, flights.uav_y,
-                         np.full_like(flights.uav_x, altitude)], axis=-1)  # (p, n, 3)
-    eave_path = np.stack([flights.eave_x, flights.eave_y, np.zeros_like(flights.eave_x)], axis=-1)
-    strips3 = [*uav_path, *eave_path]
-    strips2 = [a[:, :2] for a in strips3]
-    path_colors = np.concatenate([colors, np.tile(red, (p, 1))])
-    top = f"{TOP}/{entity}"
-
-    def points(archetype, pos, cols):
-        return archetype.columns(positions=pos, colors=cols).partition(lengths)
-
-    send = rec.send_columns
-    send(f"{entity}/uav", indexes=flight_idx, columns=points(rr.Points3D, uav3, uav_colors))
-    send(f"{top}/uav", indexes=flight_idx, columns=points(rr.Points2D, uav2, uav_colors))
-    send(f"{entity}/eave", indexes=flight_idx, columns=points(rr.Points3D, eave3, eave_colors))
-    send(f"{top}/eave", indexes=flight_idx, columns=points(rr.Points2D, eave2, eave_colors))
+    send = rec.send_columns  # radii come from the views' defaults (see blueprint)
+    send(f"{entity}/uav", indexes=flight_idx, columns=rr.Points3D.columns(
+        positions=uav3, colors=np.tile(colors, (n, 1))).partition(lengths))
+    send(f"{entity}/eave", indexes=flight_idx, columns=rr.Points3D.columns(
+        positions=eave3, colors=np.tile(red, (n * p, 1))).partition(lengths))
     send(f"{entity}/path", indexes=once_idx, columns=rr.LineStrips3D.columns(
-        strips=strips3, colors=path_colors).partition([2 * p]))
-    send(f"{top}/path", indexes=once_idx, columns=rr.LineStrips2D.columns(
-        strips=strips2, colors=path_colors).partition([2 * p]))
+        strips=_strips(flights, altitude),
+        colors=np.concatenate([colors, np.tile(red, (p, 1))])).partition([2 * p]))
     send(f"{entity}/reward", indexes=scalar_idx, columns=rr.Scalars.columns(
         scalars=flights.reward.T.reshape(-1)).partition(lengths))
     send(f"{entity}/secrecy_rate", indexes=scalar_idx, columns=rr.Scalars.columns(
         scalars=flights.secrecy_rate.T.reshape(-1)).partition(lengths))
-
     if clear:
         idx = [_index("global_step", [gstep[-1] + 1])]
         if clear_episode is not None:
             idx.append(_index("episode", [clear_episode]))
-        for root in (entity, top):
-            rec.send_columns(root, indexes=idx, columns=rr.Clear.columns(is_recursive=[True]))
+        send(entity, indexes=idx, columns=rr.Clear.columns(is_recursive=[True]))
+
+
+def _log_top(rec, kind: str, flights: Sequence[tuple[int, Flights, np.ndarray]]) -> None:
+    """Top-down copies of one kind of flights (``training`` / ``evaluation``) in ONE entity
+    per component, ``top/ground/<kind>/{uav,eave,path}``: on the episode and global_step
+    timelines latest-at shows the latest flight by itself (cleared on global_step where it
+    ends, except the last); on ``step`` it shows the last flight.
+
+    One entity per flight would overlay them on ``step`` as in 3D, but the viewer gives every
+    2D entity its own depth offset, and under WebGL (no WebGPU) thousands of them visibly
+    displace points (rerun-io/rerun#4787)."""
+    import rerun as rr
+
+    if not flights:
+        return
+    root = f"{TOP}/{kind}"
+    red = np.asarray([EAVE_COLOR], np.uint8)
+    eps, steps, gsteps, lengths, uav, eave, ucol = [], [], [], [], [], [], []
+    strips, scol, slen = [], [], []
+    for ep, f, colors in flights:  # a loop over flights; slots go in as columns
+        p, n = f.uav_x.shape
+        u2, e2 = _step_major(f, None)
+        eps.append(np.full(n, ep))
+        steps.append(np.arange(1, n + 1))
+        gsteps.append(ep * n + np.arange(n))
+        lengths.append(np.full(n, p))
+        uav.append(u2)
+        eave.append(e2)
+        ucol.append(np.tile(colors, (n, 1)))
+        strips += _strips(f, None)
+        scol += [colors, np.tile(red, (p, 1))]
+        slen.append(2 * p)
+    lengths = np.concatenate(lengths)
+    idx = [_index("episode", np.concatenate(eps)), _index("step", np.concatenate(steps)),
+           _index("global_step", np.concatenate(gsteps))]
+    rec.send_columns(f"{root}/uav", indexes=idx, columns=rr.Points2D.columns(
+        positions=np.concatenate(uav), colors=np.concatenate(ucol)).partition(lengths))
+    eave = np.concatenate(eave)
+    rec.send_columns(f"{root}/eave", indexes=idx, columns=rr.Points2D.columns(
+        positions=eave, colors=np.tile(red, (len(eave), 1))).partition(lengths))
+    first = [(ep, f.n_slots) for ep, f, _ in flights]
+    rec.send_columns(f"{root}/path", indexes=[
+        _index("episode", [ep for ep, _ in first]), _index("step", np.ones(len(first))),
+        _index("global_step", [ep * n for ep, n in first])],
+        columns=rr.LineStrips2D.columns(strips=strips, colors=np.concatenate(scol))
+        .partition(slen))
+    if len(first) > 1:
+        ends = [(ep + 1) * n for ep, n in first[:-1]]
+        rec.send_columns(root, indexes=[_index("global_step", ends)],
+                         columns=rr.Clear.columns(is_recursive=np.ones(len(ends), bool)))
 
 
 def log_training_flights(rec, cfg: RunConfig, episodes: Sequence[int], flights: Flights) -> None:
-    """Training flights, one entity tree per episode (``training/episode_{E}``).
-
-    ``episodes`` (n,) ascending episode indices, ``flights`` their (n, N) step arrays.
-    """
+    """Training flights: a 3D entity tree per episode (``training/episode_{E}``) and the
+    top-down copies (``top/ground/training``). ``episodes`` (n,) ascending episode indices,
+    ``flights`` their (n, N) step arrays."""
     episodes = np.asarray(episodes, dtype=np.int64)
     if len(episodes) != len(flights):
         raise ValueError(f"{len(episodes)} episode indices for {len(flights)} flights")
     color = np.asarray([UAV_COLOR], np.uint8)
+    top = []
     for i, ep in enumerate(episodes):  # one loop over episodes; the steps go in as columns
         last = i == len(episodes) - 1
-        _log_flight(rec, training_entity(cfg, int(ep)), int(ep), flights.take([i]),
-                    cfg.scenario.altitude_m, color,
-                    clear_episode=None if last else int(episodes[i + 1]), clear=not last)
+        one = flights.take([i])
+        _log_flight(rec, training_entity(cfg, int(ep)), int(ep), one, cfg.scenario.altitude_m,
+                    color, clear_episode=None if last else int(episodes[i + 1]), clear=not last)
+        top.append((int(ep), one, color))
+    _log_top(rec, "training", top)
 
 
 def log_evaluation_flights(rec, cfg: RunConfig,
                            evaluations: Sequence[tuple[int, Flights]]) -> None:
-    """Greedy rollouts after E training episodes, one entity tree per evaluation
-    (``evaluation/ep_{E}``) holding its P paths as P instances (colours by path index)."""
+    """Greedy rollouts after E training episodes: a 3D entity tree per evaluation
+    (``evaluation/ep_{E}``) holding its P paths as P instances (colours by path index), and
+    the top-down copies (``top/ground/evaluation``)."""
+    top = []
     for i, (ep, flights) in enumerate(evaluations):
         last = i == len(evaluations) - 1
         colors = PATH_COLORS[np.arange(len(flights)) % len(PATH_COLORS)]
         _log_flight(rec, evaluation_entity(cfg, int(ep)), int(ep), flights,
                     cfg.scenario.altitude_m, colors,
                     clear_episode=None if last else int(evaluations[i + 1][0]), clear=not last)
+        top.append((int(ep), flights, colors))
+    _log_top(rec, "evaluation", top)
 
 
 # ----------------------------------------------------------------------------- files

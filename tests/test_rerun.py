@@ -117,8 +117,6 @@ def test_default_recording_layout(run_mcap):
         for leaf in ("uav", "eave", "reward", "secrecy_rate"):
             assert rows(chunks[f"{root}/{leaf}"]) == n
         assert rows(chunks[f"{root}/path"]) == 1
-        for leaf in ("uav", "eave", "path"):
-            assert f"/top/ground{root}/{leaf}" in chunks
         steps = index_values(chunks[f"{root}/uav"], "step")
         assert np.array_equal(np.sort(steps), np.arange(1, n + 1))
     # the evaluation holds its first DEFAULT_PATHS paths (all 4 here) as instances per row
@@ -130,7 +128,14 @@ def test_default_recording_layout(run_mcap):
     eave = np.array(chunks["/evaluation/ep_000200/eave"][0].to_record_batch()
                     .column("Points3D:positions").to_pylist()[0])
     assert np.all(eave[:, 2] == 0) and np.all(np.abs(eave[:, :2]) <= 10)
+    # top-down copies: one entity per kind holding every shown flight
+    n_train = len(shown)
+    for leaf, per_flight in (("uav", n), ("eave", n), ("path", 1)):
+        assert rows(chunks[f"/top/ground/training/{leaf}"]) == n_train * per_flight
+        assert rows(chunks[f"/top/ground/evaluation/{leaf}"]) == 3 * per_flight
+    assert not any(e.startswith("/top/ground/training/episode_") for e in chunks)
     # flights are cleared where they end, except the last of each kind
+    assert rows(chunks["/top/ground/training"]) == n_train - 1
     assert "/training/episode_000050" in chunks and "/training/episode_000299" not in chunks
     # the static scene
     for e in ("/world/plane/boundary", "/world/plane/grid", "/world/gu", "/world/landing",
