@@ -301,3 +301,22 @@ def test_view_web_serves_the_viewer(run_mcap, tmp_path):
         os.killpg(proc.pid, signal.SIGTERM)  # the command, the rerun wrapper and its server
         out, _ = proc.communicate(timeout=30)
     assert f"http://127.0.0.1:{port}/" in out
+
+
+def test_view_of_a_dataset_with_sparse_steps(tmp_path, capsys):
+    """log_steps=every:K keeps step arrays for e % K == 0 only: a selection gets every
+    episode's scalars and the flights that exist; the default .rrd thins to that cadence."""
+    from replication.dataset import record_run
+
+    cfg = small_config("sparse").replace(learning={"episodes": 60},
+                                         experiment={"eval_every": 30})
+    info = record_run(cfg, tmp_path, log_steps="every:10", rrd_every=20)
+    chunks = chunks_by_entity(Path(info["rrd"]))
+    assert flight_roots(chunks, "training") == ["episode_000000", "episode_000020",
+                                                "episode_000040", "episode_000050"]
+    out = tmp_path / "sel.rrd"
+    assert main(["view", info["path"], "--episodes", "5:25", "--out", str(out),
+                 "--no-open"]) == 0
+    chunks = chunks_by_entity(out)
+    assert flight_roots(chunks, "training") == ["episode_000010", "episode_000020"]
+    assert rows(chunks["/episodes/return"]) == 20
