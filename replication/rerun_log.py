@@ -197,16 +197,17 @@ def blueprint(cfg: RunConfig):
     whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
                                                   end=rrb.TimeRangeBoundary.infinite()))
 
-    def series(name, *contents, axis_x=None):
+    def series(name, *contents, axis_x=None, legend=False):
         return rrb.TimeSeriesView(name=name, origin="/", contents=[f"+ /{c}" for c in contents],
-                                  plot_legend=rrb.PlotLegend(visible=False), axis_x=axis_x)
+                                  plot_legend=rrb.PlotLegend(visible=legend), axis_x=axis_x)
 
     per_episode = rrb.Vertical(
-        series("episodic return", "episodes/return", "evaluations/return", axis_x=whole),
+        series("episodic return", "episodes/return", "evaluations/return", axis_x=whole,
+               legend=True),
         series("average secrecy rate Eq. (8) [bit/s/Hz]", "episodes/avg_secrecy_rate",
-               "evaluations/avg_secrecy_rate", axis_x=whole),
+               "evaluations/avg_secrecy_rate", axis_x=whole, legend=True),
         series("ξ, landed, landing rate", "episodes/xi", "episodes/landed",
-               "evaluations/landing_rate", axis_x=whole),
+               "evaluations/landing_rate", axis_x=whole, legend=True),
         series("decisions per episode", "episodes/steps", axis_x=whole),
         name="per episode")
     per_step = rrb.Vertical(
@@ -245,8 +246,8 @@ def log_scene(rec, cfg: RunConfig) -> None:
     rr.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, recording=rec)
     rr.log("world/plane/boundary",
            rr.LineStrips3D([z(square, 0.0), z(square, h)], colors=[(90, 90, 90), GRID_COLOR],
-                           radii=0.3, labels=["ground plane 100 m x 100 m", f"flight plane H = {h:g} m"],
-                           show_labels=False),
+                           radii=0.3, show_labels=False,
+                           labels=["ground plane 100 m x 100 m", f"flight plane H = {h:g} m"]),
            static=True, recording=rec)
     rr.log("world/plane/grid", rr.LineStrips3D([z(l, 0.0) for l in lines], colors=GRID_COLOR,
                                                radii=0.08), static=True, recording=rec)
@@ -284,7 +285,10 @@ def log_scene(rec, cfg: RunConfig) -> None:
                          ("episodes/xi", "ξ"), ("episodes/landed", "landed"),
                          ("evaluations/landing_rate", "greedy landing rate"),
                          ("episodes/steps", "decisions")]:
-        rr.log(entity, rr.SeriesLines(names=name), static=True, recording=rec)
+        # where episodes outnumber pixels, plot their mean (a moving average, cf. Figs. 3-4)
+        # rather than the default (min+max)/2, which turns the 0/1 'landed' into a flat 0.5
+        rr.log(entity, rr.SeriesLines(names=name, aggregation_policy="average"), static=True,
+               recording=rec)
 
 
 # ----------------------------------------------------------------------------- scalars

@@ -139,14 +139,15 @@ def run(args) -> int:
 
 def build(args) -> Path:
     from .. import data, rerun_log
-    from ..cli import UserError
 
     mcap = args.mcap
     spec = args.episodes or args.episode
     if spec is None:
         out = args.out or rerun_log.default_rrd_path(mcap)
-        if args.out is None and not args.rebuild and out.exists() and out.stat().st_mtime >= mcap.stat().st_mtime \
-                and args.every == rerun_log.DEFAULT_EVERY and args.paths == rerun_log.DEFAULT_PATHS:
+        reuse = (args.out is None and not args.rebuild and args.every == rerun_log.DEFAULT_EVERY
+                 and args.paths == rerun_log.DEFAULT_PATHS and out.exists()
+                 and out.stat().st_mtime >= mcap.stat().st_mtime)
+        if reuse:
             data.load_config(mcap)  # still reject a damaged dataset
             return out
         _check_folder(out)
@@ -157,8 +158,6 @@ def build(args) -> Path:
         out = args.out or mcap.with_name(f"{mcap.stem}.episodes_{start}-{stop}.rrd")
         _check_folder(out)
         stats = rerun_log.write_episodes_recording(mcap, out, start, stop, paths=args.paths)
-    if out.suffix != ".rrd":
-        raise UserError(f"--out {out}: the file name must end in .rrd")  # pragma: no cover
     print(f"wrote {out} ({stats.bytes / 1e6:.1f} MB: {_n(stats.episodes, 'episode')}, "
           f"{_n(stats.training_flights, 'training flight')}, "
           f"{_n(stats.evaluations, 'evaluation')})")
