@@ -279,16 +279,18 @@ def log_scene(rec, cfg: RunConfig) -> None:
            static=True, recording=rec)
     rr.log(f"{TOP}/world/eave_area", rr.Points2D(eave_area, colors=(240, 150, 150), radii=0.5,
                                                  draw_order=2.0), static=True, recording=rec)
-    for entity, name in [("episodes/return", "return"), ("evaluations/return", "greedy return"),
-                         ("episodes/avg_secrecy_rate", "R_sec avg"),
-                         ("evaluations/avg_secrecy_rate", "greedy R_sec avg"),
-                         ("episodes/xi", "ξ"), ("episodes/landed", "landed"),
-                         ("evaluations/landing_rate", "greedy landing rate"),
-                         ("episodes/steps", "decisions")]:
+    train, greedy = UAV_COLOR, tuple(int(c) for c in PATH_COLORS[0])  # blue / orange
+    for entity, name, color in [
+            ("episodes/return", "return", train), ("evaluations/return", "greedy return", greedy),
+            ("episodes/avg_secrecy_rate", "R_sec avg", train),
+            ("evaluations/avg_secrecy_rate", "greedy R_sec avg", greedy),
+            ("episodes/xi", "ξ", (127, 127, 127)), ("episodes/landed", "landed", train),
+            ("evaluations/landing_rate", "greedy landing rate", greedy),
+            ("episodes/steps", "decisions", train)]:
         # where episodes outnumber pixels, plot their mean (a moving average, cf. Figs. 3-4)
         # rather than the default (min+max)/2, which turns the 0/1 'landed' into a flat 0.5
-        rr.log(entity, rr.SeriesLines(names=name, aggregation_policy="average"), static=True,
-               recording=rec)
+        rr.log(entity, rr.SeriesLines(names=name, colors=color, aggregation_policy="average"),
+               static=True, recording=rec)
 
 
 # ----------------------------------------------------------------------------- scalars
