@@ -7,6 +7,12 @@ Serves RUN.rrd with ``rerun --serve-web`` on free ports, loads it in headless Ch
 protocol, waits ``--wait`` real seconds for the viewer to compile its shaders and draw, and
 saves a PNG. Chromium's own ``--screenshot`` flag does not work here: it fires before the
 viewer's WebAssembly has started, even with ``--virtual-time-budget``.
+
+Measured on the 2-core build machine: a small recording draws within ~30 s; the default
+recording of a paper-scale run (43 MB, ~2,500 entities) needs ``--wait 300`` before the
+software-rendered viewer has ingested everything (paper/rerun_viewer.png). ``--renderer
+webgpu`` (with ``--flag=--enable-unsafe-webgpu --flag=--use-webgpu-adapter=swiftshader``)
+crashes the viewer: SwiftShader's WebGPU refuses its 32 MiB mapped-at-creation buffers.
 """
 
 from __future__ import annotations
