@@ -35,28 +35,9 @@ EAVE_BASE_POW = 5 ** EAVE_DIGITS
 # whose reference counting costs more than the rest of a step.
 
 @numba.njit(**JIT)
-def _max_q(Q, t, u, e):
-    """max_a Q(s, a), the bootstrap term of Eq. (15)."""
-    best = Q[t, u, e, 0]
-    for a in range(1, N_ACT):
-        if Q[t, u, e, a] > best:
-            best = Q[t, u, e, a]
-    return best
-
-
-@numba.njit(**JIT)
-def _argmax_first(Q, t, u, e):
-    """Eq. (14) with ties to the lowest action index (evaluation, D12)."""
-    best = 0
-    for a in range(1, N_ACT):
-        if Q[t, u, e, a] > Q[t, u, e, best]:
-            best = a
-    return best
-
-
-@numba.njit(**JIT)
-def _argmax_random(Q, t, u, e, rng):
-    """Eq. (14) with ties broken uniformly at random (training, D12)."""
+def _row_stats(Q, t, u, e):
+    """(max_a Q(s, a), first argmax, number of maximal actions) in one pass over the row:
+    the bootstrap term of Eq. (15) and the greedy choice of Eq. (14)."""
     best = Q[t, u, e, 0]
     arg = 0
     count = 1
@@ -68,15 +49,29 @@ def _argmax_random(Q, t, u, e, rng):
             count = 1
         elif q == best:
             count += 1
-    if count == 1:
-        return arg
+    return best, arg, count
+
+
+@numba.njit(**JIT)
+def _pick_tied(Q, t, u, e, best, count, rng):
+    """Eq. (14) ties: one of the ``count`` actions whose Q equals ``best``, uniformly (D12)."""
     k = min(int(rng.random() * count), count - 1)
     for a in range(N_ACT):
         if Q[t, u, e, a] == best:
             if k == 0:
                 return a
             k -= 1
-    return arg  # unreachable
+    return 0  # unreachable
+
+
+@numba.njit(**JIT)
+def _argmax_first(Q, t, u, e):
+    """Eq. (14) with ties to the lowest action index (evaluation, D12)."""
+    best = 0
+    for a in range(1, N_ACT):
+        if Q[t, u, e, a] > Q[t, u, e, best]:
+            best = a
+    return best
 
 
 @numba.njit(**JIT)
@@ -121,6 +116,12 @@ def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
         out_action[ep, n_slots - 1] = -1
         digits = 0
         left = 0
+        # Row statistics of the state just entered, computed for the bootstrap; the next greedy
+        # decision reuses them unless the update changed that very row (a stay in place).
+        cached = False
+        c_best = 0.0
+        c_arg = 0
+        c_count = 0
         for s in range(n_slots - 1):
             if left == 0:  # D13: ten eave moves per uniform draw
                 digits = min(int(rng.random() * EAVE_BASE_POW), EAVE_BASE_POW - 1)
@@ -144,10 +145,13 @@ def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
             if x < xi:
                 a = min(int(x / xi * N_ACT), N_ACT - 1)
             else:
-                a = _argmax_random(Q, tq, u, e, rng)
+                if not cached:
+                    c_best, c_arg, c_count = _row_stats(Q, tq, u, e)
+                a = c_arg if c_count == 1 else _pick_tied(Q, tq, u, e, c_best, c_count, rng)
             un = uav_next[u, a]
             off = uav_off[u, a]
             en = eave_next[e, move]
+            cached = False
             if un == landing:  # D7: one-time r_f, I = 1, then s_L
                 r = r_f
                 target = r
@@ -155,13 +159,13 @@ def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
                 landing_slot = s + 2
             else:
                 r = _arrival_reward(un, en, off, s, secrecy, r_d, d_l, n_slots, eta, r_pen)
-                if time_aware:
-                    if s + 1 == n_slots - 1:
-                        target = r  # finite horizon: slot N has no decision
-                    else:
-                        target = r + gamma * _max_q(Q, s + 1, un, en)
+                if time_aware and s + 1 == n_slots - 1:
+                    target = r  # finite horizon: slot N has no decision
                 else:
-                    target = r + gamma * _max_q(Q, 0, un, en)  # D11: the time-out bootstraps
+                    tn = s + 1 if time_aware else 0
+                    c_best, c_arg, c_count = _row_stats(Q, tn, un, en)
+                    target = r + gamma * c_best  # D11: the time-free learner's time-out bootstraps
+                    cached = tn != tq or un != u or en != e
             # Eq. (15)
             Q[tq, u, e, a] += alpha * (target - Q[tq, u, e, a])
             ret += r
