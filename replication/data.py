@@ -437,36 +437,61 @@ def evaluation_episodes(path: str | Path) -> np.ndarray:
 def load_evaluation_steps(path: str | Path, train_episode: int | None = None) -> dict:
     """Per-slot arrays (P, N) of the evaluation after ``train_episode`` episodes (default: the
     last one), plus ``path`` (P,) and ``train_episode``."""
-    with _open(path) as run:
-        chunks = _evaluation_chunks(run)
-        if not chunks:
-            raise run.error("the run has no evaluations")
-        if train_episode is None:
+    if train_episode is None:
+        with _open(path) as run:
+            chunks = _evaluation_chunks(run)
+            if not chunks:
+                raise run.error("the run has no evaluations")
             train_episode = max(ci.message_end_time for ci in chunks) // NS_PER_EPISODE
-        t = int(train_episode) * NS_PER_EPISODE
-        parts = []
-        for ci in run.chunks("/evaluation", np.array([t])):
-            data = run.chunk_data(ci)
-            starts, lengths, ltimes = run.messages(data, "/evaluation")
-            keep = ltimes == t
+    return load_evaluation_steps_many(path, [int(train_episode)])[int(train_episode)]
+
+
+def load_evaluation_steps_many(path: str | Path, train_episodes: Iterable[int],
+                               paths: int | None = None) -> dict[int, dict]:
+    """:func:`load_evaluation_steps` for several evaluations in one pass over the file:
+    ``{train_episode: arrays}``, each holding the first ``paths`` eave paths (default all)."""
+    eps = sorted({int(e) for e in train_episodes})
+    times = np.asarray(eps, np.int64) * NS_PER_EPISODE
+    parts: dict[int, list] = {e: [] for e in eps}
+    with _open(path) as run:
+        if not _evaluation_chunks(run):
+            raise run.error("the run has no evaluations")
+        for ci in (run.chunks("/evaluation", times) if eps else []):
+            chunk = run.chunk_data(ci)
+            starts, lengths, ltimes = run.messages(chunk, "/evaluation")
+            keep = np.isin(ltimes, times)
             starts, lengths = starts[keep], lengths[keep]
-            bufs = _alloc(run, len(starts), True)
-            _run_decoder(run, data, starts, lengths, np.arange(len(starts)), True, bufs)
-            parts.append(bufs)
-        if not parts or sum(len(b[0]) for b in parts) == 0:
-            raise run.error(f"no evaluation after {train_episode} episodes")
-        ints = np.concatenate([b[0] for b in parts])
-        has = np.concatenate([b[2] for b in parts])
-        out_int = np.concatenate([b[3] for b in parts], axis=1)
-        out_flt = np.concatenate([b[4] for b in parts], axis=1)
-        if not has.all():
-            raise run.error(f"evaluation after {train_episode} episodes has no step arrays")
-    order = np.argsort(ints[:, 2], kind="stable")
-    out = {"train_episode": int(train_episode), "path": ints[order, 2]}
-    for j, name in enumerate(STEP_ARRAYS[:5]):
-        out[name] = out_int[j][order]
-    out["reward"] = out_flt[0][order]
-    out["secrecy_rate"] = out_flt[1][order]
+            if not len(starts):
+                continue
+            # pass 1: the scalar fields (train_episode, path); pass 2: steps of the chosen rows
+            head = _alloc(run, len(starts), False)
+            _run_decoder(run, chunk, starts, lengths, np.arange(len(starts)), False, head)
+            ep_of, path_of = head[0][:, 1], head[0][:, 2]
+            chosen = np.flatnonzero(path_of < paths) if paths is not None else \
+                np.arange(len(starts))
+            rows = np.full(len(starts), -1, np.int64)
+            rows[chosen] = np.arange(len(chosen))
+            bufs = _alloc(run, len(chosen), True)
+            _run_decoder(run, chunk, starts, lengths, rows, True, bufs)
+            ints, _, has, out_int, out_flt = bufs
+            if not has.all():
+                raise run.error(f"evaluation after {int(ints[~has][0, 1])} episodes has no "
+                                "step arrays")
+            for e in np.unique(ep_of[chosen]):
+                r = np.flatnonzero(ints[:, 1] == e)
+                parts[int(e)].append((ints[r, 2], out_int[:, r], out_flt[:, r]))
+        for e in eps:
+            if not parts[e]:
+                raise run.error(f"no evaluation after {e} episodes")
+    out = {}
+    for e in eps:
+        path_idx = np.concatenate([p[0] for p in parts[e]])
+        order = np.argsort(path_idx, kind="stable")
+        oi = np.concatenate([p[1] for p in parts[e]], axis=1)[:, order]
+        of = np.concatenate([p[2] for p in parts[e]], axis=1)[:, order]
+        out[e] = {"train_episode": e, "path": path_idx[order],
+                  **{name: oi[j] for j, name in enumerate(STEP_ARRAYS[:5])},
+                  "reward": of[0], "secrecy_rate": of[1]}
     return out
 
 

@@ -679,69 +679,14 @@ def write_run_recording(mcap_path: str | Path, rrd_path: str | Path | None = Non
 
 def evaluation_flights(mcap_path: str | Path, train_episodes: Sequence[int],
                        paths: int) -> list[tuple[int, Flights]]:
-    """The first ``paths`` eave paths of each listed evaluation, as Flights (metres).
-
-    ``data.load_evaluation_steps`` re-reads the MCAP summary and decompresses a whole
-    evaluation chunk per call (~0.1 s: 20 s for a paper-scale run's 200 evaluations), so this
-    decodes every evaluation chunk once through the reader's internals, and falls back to the
-    public per-evaluation call if those change.
-    """
+    """The first ``paths`` eave paths of each listed evaluation, as Flights (metres)."""
     from . import data
 
     eps = sorted({int(e) for e in train_episodes})
     if not eps:
         return []
-    try:
-        found = _evaluation_steps_batched(Path(mcap_path), eps, paths)
-    except (AttributeError, TypeError, ImportError):  # reader internals changed: public API
-        found = {e: Flights.from_mapping(data.load_evaluation_steps(mcap_path, e)).take(
-            slice(0, paths)) for e in eps}
-    return [(e, found[e]) for e in eps]
-
-
-def _evaluation_steps_batched(mcap_path: Path, eps: list[int], paths: int) -> dict:
-    from . import data
-
-    ns = data.NS_PER_EPISODE
-    times = np.asarray(eps, np.int64) * ns
-    parts: dict[int, list] = {e: [] for e in eps}
-    with data._open(mcap_path) as run:
-        if "/evaluation" not in run.topics:
-            raise run.error("the run has no evaluations")
-        for ci in run.chunks("/evaluation", times):
-            chunk = run.chunk_data(ci)
-            starts, lengths, ltimes = run.messages(chunk, "/evaluation")
-            keep = np.isin(ltimes, times)
-            starts, lengths = starts[keep], lengths[keep]
-            if not len(starts):
-                continue
-            # pass 1: scalar fields only (train_episode, path); pass 2: steps of the chosen rows
-            head = data._alloc(run, len(starts), False)
-            data._run_decoder(run, chunk, starts, lengths, np.arange(len(starts)), False, head)
-            ep_of, path_of = head[0][:, 1], head[0][:, 2]
-            chosen = np.flatnonzero(path_of < paths)
-            rows = np.full(len(starts), -1, np.int64)
-            rows[chosen] = np.arange(len(chosen))
-            bufs = data._alloc(run, len(chosen), True)
-            data._run_decoder(run, chunk, starts, lengths, rows, True, bufs)
-            ints, _, has, out_int, out_flt = bufs
-            if not has.all():
-                bad = int(ints[~has][0, 1])
-                raise run.error(f"evaluation after {bad} episodes has no step arrays")
-            for e in np.unique(ep_of[chosen]):
-                r = np.flatnonzero(ints[:, 1] == e)
-                parts[int(e)].append((ints[r, 2], out_int[:, r], out_flt[:, r]))
-        out = {}
-        for e in eps:
-            if not parts[e]:
-                raise run.error(f"no evaluation after {e} episodes")
-            path_idx = np.concatenate([p[0] for p in parts[e]])
-            order = np.argsort(path_idx, kind="stable")
-            oi = np.concatenate([p[1] for p in parts[e]], axis=1)[:, order]
-            of = np.concatenate([p[2] for p in parts[e]], axis=1)[:, order]
-            out[e] = Flights(uav_x=oi[0], uav_y=oi[1], eave_x=oi[2], eave_y=oi[3],
-                             reward=of[0], secrecy_rate=of[1])
-    return out
+    found = data.load_evaluation_steps_many(mcap_path, eps, paths=paths)
+    return [(e, Flights.from_mapping(found[e])) for e in eps]
 
 
 def write_episodes_recording(mcap_path: str | Path, rrd_path: str | Path, start: int, stop: int,
