@@ -111,60 +111,73 @@ def ensure_comparison(data: Path, quick: bool, jobs: int | None) -> None:
     build_comparison(data, quick=quick, jobs=jobs)
 
 
-def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS) -> list[Path]:
-    """Run each notebook in ``notebooks/`` with nbclient; write executed .ipynb and .html."""
+def _execute_notebook(name: str, report: Path) -> Path:
     import nbformat
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
     from nbconvert import HTMLExporter
+
+    nb = nbformat.read(ROOT / "notebooks" / f"{name}.ipynb", as_version=4)
+    t0 = time.perf_counter()
+    client = NotebookClient(nb, timeout=600, kernel_name="python3",
+                            extra_arguments=["--IPKernelApp.log_level=ERROR"],
+                            resources={"metadata": {"path": str(ROOT / "notebooks")}})
+    try:
+        client.execute()
+    except CellExecutionError as exc:
+        failed = report / f"{name}.failed.ipynb"
+        nbformat.write(nb, failed)
+        raise PipelineError(f"notebook {name} failed: {exc.ename}: {exc.evalue} "
+                            f"(partly executed copy: {failed})") from None
+    with atomic_open(report / f"{name}.ipynb", "w") as f:
+        nbformat.write(nb, f)
+    html, _ = HTMLExporter().from_notebook_node(nb)
+    with atomic_open(report / f"{name}.html", "w") as f:
+        f.write(html)
+    log(f"notebook {name}: executed in {time.perf_counter() - t0:.1f} s")
+    return report / f"{name}.html"
+
+
+def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS,
+                      jobs: int | None = None) -> list[Path]:
+    """Run the notebooks in ``notebooks/`` with nbclient (``jobs`` kernels at a time); write
+    executed .ipynb and .html into ``<out>/report/``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .parallel import default_jobs
 
     report = out / "report"
     report.mkdir(parents=True, exist_ok=True)
     env = {"REPLICATION_DATA": str(data.resolve()), "REPLICATION_QUICK": "1" if quick else "0",
            "REPLICATION_OUT": str(out.resolve())}
     old = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    written = []
+    os.environ.update(env)  # the kernels inherit it
     try:
-        for name in names:
-            src = ROOT / "notebooks" / f"{name}.ipynb"
-            nb = nbformat.read(src, as_version=4)
-            t0 = time.perf_counter()
-            client = NotebookClient(nb, timeout=600, kernel_name="python3",
-                                    extra_arguments=["--IPKernelApp.log_level=ERROR"],
-                                    resources={"metadata": {"path": str(ROOT / "notebooks")}})
-            try:
-                client.execute()
-            except CellExecutionError as exc:
-                failed = report / f"{name}.failed.ipynb"
-                nbformat.write(nb, failed)
-                raise PipelineError(f"notebook {name} failed: {exc.ename}: {exc.evalue} "
-                                    f"(partly executed copy: {failed})") from None
-            with atomic_open(report / f"{name}.ipynb", "w") as f:
-                nbformat.write(nb, f)
-            html, _ = HTMLExporter().from_notebook_node(nb)
-            with atomic_open(report / f"{name}.html", "w") as f:
-                f.write(html)
-            written.append(report / f"{name}.html")
-            log(f"notebook {name}: executed in {time.perf_counter() - t0:.1f} s")
+        with ThreadPoolExecutor(max_workers=jobs or default_jobs()) as ex:
+            return list(ex.map(lambda n: _execute_notebook(n, report), names))
     finally:
         for k, v in old.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    return written
 
 
 def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
         notebooks: bool = True) -> None:
     t0 = time.perf_counter()
-    ensure_calibration(data, quick, jobs)
+
+    def step(what, fn, *args):
+        t = time.perf_counter()
+        fn(*args)
+        log(f"{what}: {time.perf_counter() - t:.0f} s")
+
+    step("calibration", ensure_calibration, data, quick, jobs)
     for name in TRAINING:
-        ensure_training(name, data, quick, jobs)
-    ensure_comparison(data, quick, jobs)
+        step(name, ensure_training, name, data, quick, jobs)
+    step("comparison", ensure_comparison, data, quick, jobs)
     if notebooks:
-        execute_notebooks(data, out, quick)
+        step("notebooks", execute_notebooks, data, out, quick, NOTEBOOKS, jobs)
     from .report import write_report
 
     path = write_report(data, out, quick)
