@@ -226,10 +226,11 @@ def compute_claims(ctx) -> list[Claim]:
             f"{geo['best_xy'][1]:g}) m (secrecy_maps figure). The calibration heatmap shows the "
             "behaviour only in a narrow band between flying straight and never landing")
     if c2.verdict != "reproduced":
+        late_ret = _late(curves, "return", LATE_BLOCKS)["return"].mean()
         c2.reason = (f"training episodes land on {land_txt} over the last 10,000 episodes, and "
                      f"the final greedy policies on {greedy_land} of the evaluation paths; the "
-                     "episodic reward is high mainly through ζ/d_u while hovering near the GU, "
-                     f"not through r_f ({scale})")
+                     f"late episodic reward (mean {late_ret:.0f}) is high mainly through ζ/d_u "
+                     f"while hovering near the GU, not through r_f ({scale})")
     if c3.verdict != "reproduced":
         c3.reason = ("at least one of the two differences has a 95 % interval that includes or "
                      "lies below 0 (see the evidence column)")
@@ -363,9 +364,12 @@ def comparison_sentence(table: pd.DataFrame) -> str:
             f"{t.loc['clairvoyant_optimum', 'avg_secrecy_rate']:.4f}; flying straight gives "
             f"{t.loc['straight_line', 'avg_secrecy_rate']:.4f}.")
     if best_paper:
-        head += (f" The paper's learner reaches at best {t.loc[best_paper, 'avg_secrecy_rate']:.4f}"
-                 f" ({best_paper}), {t.loc[best_paper, 'avg_secrecy_rate'] / opt:.0%} of the "
-                 "online optimum.")
+        b = t.loc[best_paper]
+        straight = t.loc["straight_line", "avg_secrecy_rate"]
+        head += (f" The paper's learner reaches at best {b.avg_secrecy_rate:.4f} ({best_paper}, "
+                 f"landing on {b.landing_rate:.0%} of paths), {b.avg_secrecy_rate / opt:.0%} of "
+                 "the online optimum and " + ("below" if b.avg_secrecy_rate < straight else
+                                              "above") + " flying straight.")
     return head + " A rate earned by a policy that does not land violates (9b). Learners: " + \
         "; ".join(parts) + "."
 
