@@ -309,7 +309,9 @@ def build_markdown(ctx, base: Path | None = None) -> str:
     for name, cap in [("fig2", "Fig. 2: greedy trajectory (canonical seed, first evaluation path)"),
                       ("fig2_paths", "Fig. 2 on six eave paths"),
                       ("fig3", "Fig. 3: mean episodic reward per 1000 episodes"),
-                      ("fig4", "Fig. 4: average secrecy rate per 1000 episodes and greedy")]:
+                      ("fig4", "Fig. 4: average secrecy rate per 1000 episodes and greedy"),
+                      ("optimal_vs_learned", "optimal vs learned trajectories on one eave path"),
+                      ("secrecy_maps", "where hovering pays: R_sec over the plane")]:
         out.append(f"- [{cap}]({_rel(ctx.figures / (name + '.png'), base)})")
     out += ["", "Executed notebooks: " + ", ".join(
         f"[{n}]({_rel(ctx.out / 'report' / (n + '.html'), base)})" for n in ("fig2_trajectory", "fig3_episode_rewards",
