@@ -36,19 +36,22 @@ EAVE_BASE_POW = 5 ** EAVE_DIGITS
 
 @numba.njit(**JIT)
 def _row_stats(Q, t, u, e):
-    """(max_a Q(s, a), first argmax, number of maximal actions) in one pass over the row:
-    the bootstrap term of Eq. (15) and the greedy choice of Eq. (14)."""
-    best = Q[t, u, e, 0]
-    arg = 0
-    count = 1
-    for a in range(1, N_ACT):
-        q = Q[t, u, e, a]
-        if q > best:
-            best = q
-            arg = a
-            count = 1
-        elif q == best:
-            count += 1
+    """(max_a Q(s, a), first argmax, number of maximal actions) of one row: the bootstrap term
+    of Eq. (15) and the greedy choice of Eq. (14). Written without data-dependent branches
+    (max and selects), which mispredict on learned Q values; N_ACT = 5 is unrolled."""
+    q0 = Q[t, u, e, 0]
+    q1 = Q[t, u, e, 1]
+    q2 = Q[t, u, e, 2]
+    q3 = Q[t, u, e, 3]
+    q4 = Q[t, u, e, 4]
+    best = max(max(max(q0, q1), max(q2, q3)), q4)
+    arg = 4
+    arg = 3 if q3 == best else arg
+    arg = 2 if q2 == best else arg
+    arg = 1 if q1 == best else arg
+    arg = 0 if q0 == best else arg
+    count = (int(q0 == best) + int(q1 == best) + int(q2 == best) + int(q3 == best)
+             + int(q4 == best))
     return best, arg, count
 
 
@@ -67,11 +70,7 @@ def _pick_tied(Q, t, u, e, best, count, rng):
 @numba.njit(**JIT)
 def _argmax_first(Q, t, u, e):
     """Eq. (14) with ties to the lowest action index (evaluation, D12)."""
-    best = 0
-    for a in range(1, N_ACT):
-        if Q[t, u, e, a] > Q[t, u, e, best]:
-            best = a
-    return best
+    return _row_stats(Q, t, u, e)[1]
 
 
 @numba.njit(**JIT)
