@@ -162,7 +162,8 @@ def step_reward(tables: Tables, cfg: RunConfig, u_next: int, e_next: int, off: b
 def sample_eave_paths(tables: Tables, n_paths: int, rng: np.random.Generator) -> np.ndarray:
     """(n_paths, N) int32 eave point indices: random walks from the eave start (Sec. IV, D8).
 
-    Draws one uniform per slot transition, ``move = floor(5 u)``, like the training kernel.
+    Draws one uniform per slot transition, ``move = floor(5 u)`` (the training kernel instead takes
+    ten moves from the base-5 digits of one uniform, D13; both walks are uniform over the moves).
     """
     n = tables.n_slots
     moves = np.minimum((rng.random((n_paths, n - 1)) * N_ACTIONS).astype(np.int64), N_ACTIONS - 1)
