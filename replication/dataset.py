@@ -86,7 +86,8 @@ from .config import ConfigError, RunConfig
 from .data import DatasetError
 from .mdp import Tables, build_tables
 from .storage import OutputExistsError, atomic_open, check_writable
-from .train import SUMMARY_FIELDS, EpisodeChunk, Rollouts, TrainState, final_metrics, train
+from .train import (SUMMARY_FIELDS, EpisodeChunk, Rollouts, TrainState, final_metrics, q_shape,
+                    train)
 
 FORMAT = "replication-run"
 FORMAT_VERSION = "1"
@@ -144,11 +145,16 @@ def parse_log_steps(spec: str) -> int:
 
 
 def segment_episodes(cfg: RunConfig) -> int:
-    """Checkpoint cadence: ~10,000 episodes, a multiple of the evaluation cadence."""
+    """Checkpoint cadence: ~10,000 episodes (5x that for a Q-table over 8 MiB, such as the
+    88 MB time-aware one, whose fsync'd checkpoints would otherwise cost as much as the
+    training), a multiple of the evaluation cadence."""
+    target = SEGMENT_EPISODES
+    if 8 * int(np.prod(q_shape(cfg, build_tables(cfg)))) > COMPRESS_Q_BYTES:
+        target *= 5
     every = cfg.experiment.eval_every
     if not every:
-        return SEGMENT_EPISODES
-    return every * max(1, round(SEGMENT_EPISODES / every))
+        return target
+    return every * max(1, round(target / every))
 
 
 def snapshot_every(cfg: RunConfig) -> int:
