@@ -98,7 +98,6 @@ def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
     index is part of the state (D10). Per-episode outputs are written at rows 0..n_episodes-1.
     """
     time_aware = Q.shape[0] > 1
-    n_steps = 0
     for ep in range(n_episodes):
         u = start
         e = eave_start
@@ -184,7 +183,6 @@ def train_chunk(Q, uav_next, uav_off, eave_next, secrecy, r_d, d_l,
         out_landed[ep] = landed
         out_landing_slot[ep] = landing_slot
         out_steps[ep] = steps
-        n_steps += steps
         xi = max(xi_f, xi - xi_step)  # Eq. (19)
     return xi
 
