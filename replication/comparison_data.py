@@ -11,8 +11,6 @@ by :func:`replication.compare.run_comparison`. Outputs under ``<data>/compare/``
 
 from __future__ import annotations
 
-import hashlib
-import json
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +19,7 @@ from . import experiments
 from .compare import Learner, run_comparison
 from .config import RunConfig
 from .results import run_path
-from .storage import atomic_open
+from .storage import atomic_open, digest, is_current, mark_current
 
 N_PATHS = {False: 1000, True: 200}
 PATH_SEED = 12345  # root seed of the common eave paths, distinct from every training seed
@@ -64,7 +62,7 @@ def learner_runs(data: Path, quick: bool) -> dict[str, list[Path]]:
 def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
                      force: bool = False) -> Path:
     """Compute (or reuse) ``<data>/compare/table.csv``; returns its path."""
-    from .data import load_config, load_qtable  # noqa: F401
+    from .data import load_config, load_qtable
 
     out = Path(data) / "compare"
     table_path = out / "table.csv"
@@ -73,17 +71,14 @@ def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
     missing = [p for ps in runs.values() for p in ps if not p.exists()]
     if missing:
         raise FileNotFoundError(f"comparison needs {missing[0]} (run the training experiments)")
-    digest = hashlib.sha256(json.dumps(
-        {"n_paths": n_paths, "seed": PATH_SEED,
-         "runs": {k: [load_config(p).to_json() for p in v] for k, v in runs.items()}},
-        sort_keys=True).encode()).hexdigest()[:16]
-    tag = out / "table.sha"
-    if not force and table_path.exists() and tag.exists() and tag.read_text().strip() == digest:
+    configs = {k: [load_config(p) for p in v] for k, v in runs.items()}
+    key = digest({"n_paths": n_paths, "seed": PATH_SEED,
+                  "runs": {k: [c.to_json() for c in v] for k, v in configs.items()}})
+    if not force and is_current(table_path, key):
         return table_path
     learners, q_tables = [], {}
     for label, paths in runs.items():
-        cfgs = [load_config(p) for p in paths]
-        learners.append(Learner(label, time_aware=cfgs[0].learning.time_aware))
+        learners.append(Learner(label, time_aware=configs[label][0].learning.time_aware))
         q_tables[label] = [load_qtable(p) for p in paths]
     cmp = run_comparison(RunConfig(), n_paths=n_paths, seed=PATH_SEED, learners=learners,
                          q_tables=q_tables)
@@ -94,6 +89,5 @@ def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
     with atomic_open(out / "example.npz") as f:
         np.savez(f, eave_path=cmp.paths[0], names=np.array(names),
                  trajectories=np.stack([cmp.trajectories[n][0, 0] for n in names]))
-    with atomic_open(tag, "w") as f:
-        f.write(digest + "\n")
+    mark_current(table_path, key)
     return table_path

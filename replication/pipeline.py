@@ -15,8 +15,6 @@ Steps (each skipped when its output already exists for the same inputs):
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import sys
 import time
@@ -27,7 +25,7 @@ import pandas as pd
 from . import calibration, experiments
 from .cli import RunFailed
 from .results import ROOT, run_path
-from .storage import atomic_open
+from .storage import atomic_open, digest, is_current, mark_current
 
 NOTEBOOKS = ("calibration", "fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate",
              "comparison", "report")
@@ -42,25 +40,18 @@ def log(msg: str) -> None:
     print(f"[figures] {msg}", file=sys.stderr, flush=True)
 
 
-def _digest(exp: experiments.Experiment) -> str:
-    blob = json.dumps([r.config.to_dict() for r in exp.runs], sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
-
-
 def ensure_calibration(data: Path, quick: bool, jobs: int | None) -> pd.DataFrame:
     exp = experiments.load("calibration", quick=quick)
     out = data / "calibration" / "sweep.csv"
-    tag = out.with_suffix(".sha")
-    digest = _digest(exp)
-    if out.exists() and tag.exists() and tag.read_text().strip() == digest:
+    key = digest([r.config.to_dict() for r in exp.runs])
+    if is_current(out, key):
         log(f"calibration: {out} is up to date")
         return pd.read_csv(out)
     log(f"calibration: {len(exp.runs)} runs")
     rows = calibration.run_sweep(exp, jobs=jobs)
     with atomic_open(out, "w") as f:
         rows.to_csv(f, index=False)
-    with atomic_open(tag, "w") as f:
-        f.write(digest + "\n")
+    mark_current(out, key)
     return rows
 
 

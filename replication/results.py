@@ -118,13 +118,17 @@ def greedy_curves(ctx: Context, name: str = "fig3_fig4") -> pd.DataFrame:
 def final_rollouts(ctx: Context, name: str = "fig2", seed: int | None = None) -> dict:
     """Step arrays (P, N) of the final greedy evaluation of one run (canonical seed by default),
     plus 'config' and 'train_episode'."""
-    from .data import load_config, load_evaluation_steps, load_evaluations
-
     runs = experiment_runs(ctx, name)
     if seed is None:
         spec, p = next(((s, p) for s, p in runs if s.canonical), runs[0])
     else:
         spec, p = next((s, p) for s, p in runs if s.seed == seed)
+    return _final_rollouts(spec, p)
+
+
+def _final_rollouts(spec, p: Path) -> dict:
+    from .data import load_config, load_evaluation_steps, load_evaluations
+
     ev = load_evaluations(p)
     last = int(ev["train_episode"].max())
     steps = load_evaluation_steps(p, last)
@@ -139,8 +143,8 @@ def fig2_behaviour(ctx: Context, name: str = "fig2") -> pd.DataFrame:
     """The D21 behaviour tests of every seed's final greedy policy on its evaluation paths:
     one row per (seed, path)."""
     frames = []
-    for spec, _ in experiment_runs(ctx, name):
-        r = final_rollouts(ctx, name, seed=spec.seed)
+    for spec, p in experiment_runs(ctx, name):
+        r = _final_rollouts(spec, p)
         cfg = r["config"]
         beh = analysis.path_behaviour(r["uav_x"], r["uav_y"], r["landed"], r["landing_slot"],
                                       cfg.scenario.n_slots)

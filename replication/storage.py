@@ -51,3 +51,29 @@ def atomic_open(path: str | Path, mode: str = "wb"):
             yield f
             f.flush()
             os.fsync(f.fileno())
+
+
+# ---------------------------------------------------------------- derived outputs with a digest
+
+def digest(obj) -> str:
+    """Short SHA-256 of a JSON-serialisable description of an output's inputs."""
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _tag(path: Path) -> Path:
+    return Path(path).with_suffix(".sha")
+
+
+def is_current(path: str | Path, key: str) -> bool:
+    """Whether ``path`` exists and was made from inputs with digest ``key``."""
+    tag = _tag(Path(path))
+    return Path(path).exists() and tag.exists() and tag.read_text().strip() == key
+
+
+def mark_current(path: str | Path, key: str) -> None:
+    """Record that ``path`` (already written) was made from inputs with digest ``key``."""
+    with atomic_open(_tag(Path(path)), "w") as f:
+        f.write(key + "\n")
