@@ -2,7 +2,7 @@
 
 Setting: the default config (Sec. IV scenario, 200,000 episodes x 200 slots, greedy evaluations
 every 1000 episodes over 100 paths), every step logged (``log_steps="all"``), written by
-:func:`replication.dataset.record_run` without the Rerun recording. Reported:
+:func:`replication.storage.writer.record_run` without the Rerun recording. Reported:
 
 * total wall time of ``record_run`` (training + encoding + zstd + checkpoints), against the
   15 s target;
@@ -30,9 +30,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from replication import data, dataset
+from replication import data
+from replication.storage import writer as dataset
 from replication.config import RunConfig
-from replication.train import train
+from replication.learning.train import train
 
 TARGET_S = 15.0
 

@@ -1,8 +1,8 @@
 """Training speed of Algorithm 1: the numba kernel against its pure-Python twin.
 
 Setting: the paper's Fig. 2 run (Sec. IV scenario, α = 0.3, γ = 0.99, 180,000 episodes), trained
-by :func:`replication.kernel.train_chunk` in chunks of 1000 episodes, without greedy evaluations.
-The twin (:func:`replication.train.python_twin`, the same code run by CPython) trains the first
+by :func:`replication.learning.kernel.train_chunk` in chunks of 1000 episodes, without greedy evaluations.
+The twin (:func:`replication.learning.twin.python_twin`, the same code run by CPython) trains the first
 ``--twin-episodes`` episodes of the same run.
 
 Two step counts:
@@ -25,10 +25,10 @@ import argparse
 import os
 import time
 
-from replication import kernel
+from replication.learning import kernel
 from replication.config import RunConfig
-from replication.mdp import build_tables
-from replication.train import EpisodeChunk, initial_state, python_twin, run_chunk
+from replication.model.mdp import build_tables
+from replication.learning.train import EpisodeChunk, initial_state, python_twin, run_chunk
 
 KERNEL_TARGET = 30e6  # simulated slots / s
 RATIO_TARGET = 100.0

@@ -10,17 +10,23 @@ dataset it produces.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
 import json
 import math
+import textwrap
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, get_type_hints
 
+import tomli_w
 
-class ConfigError(ValueError):
-    """An invalid configuration; the message is one line naming the offending field."""
+from .errors import ConfigError
+
+__all__ = ["ConfigError", "ExperimentConfig", "LearningConfig", "RewardConfig", "RunConfig",
+           "ScenarioConfig", "field_docs", "load_config", "save_config", "validate"]
 
 
 @dataclass(frozen=True)
@@ -289,8 +295,6 @@ def save_config(cfg: RunConfig, path: str | Path) -> None:
     """Write cfg as .toml or .json (by extension)."""
     p = Path(path)
     if p.suffix == ".toml":
-        import tomli_w
-
         p.write_text(tomli_w.dumps(cfg.to_dict()))
     else:
         p.write_text(cfg.to_json() + "\n")
@@ -298,10 +302,6 @@ def save_config(cfg: RunConfig, path: str | Path) -> None:
 
 def field_docs(cls) -> dict[str, str]:
     """The docstring written under each field of a config dataclass (for CLI help)."""
-    import ast
-    import inspect
-    import textwrap
-
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body
     docs = {}

@@ -5,8 +5,8 @@ works without a prior import (Gymnasium imports the module before the ``:``). Gy
 optional dependency (``pip install 'replication[gym]'``); without it the rest of the package works
 and :class:`SecureUAVEnv` raises ImportError when constructed.
 
-The dynamics are the tables of :func:`replication.mdp.build_tables` and the reward is
-:func:`replication.mdp.step_reward`, the same rules the training kernel inlines; nothing of the
+The dynamics are the tables of :func:`replication.model.mdp.build_tables` and the reward is
+:func:`replication.model.mdp.step_reward`, the same rules as the training kernel's; nothing of the
 physics is implemented here.
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .config import RunConfig
-from .mdp import ACTION_NAMES, N_ACTIONS, Tables, build_tables, step_reward
+from .model.mdp import ACTION_NAMES, N_ACTIONS, Tables, build_tables, step_reward
 
 try:  # optional dependency
     import gymnasium
@@ -37,7 +37,7 @@ class SecureUAVEnv(_Base):
     adds r_pen (Sec. III-C, D18).
 
     **Observation** ``MultiDiscrete([U, E])``: UAV grid point ``ix * K + iy`` and eave point
-    ``jx * M + jy`` (:mod:`replication.mdp`); with ``time_in_obs`` (default: the config's
+    ``jx * M + jy`` (:mod:`replication.model.mdp`); with ``time_in_obs`` (default: the config's
     ``learning.time_aware``, D10) ``MultiDiscrete([U, E, N])`` adds the array slot ``t - 1``.
 
     **Start** UAV at the start point (9a), eave at its start (Sec. IV), slot 1.

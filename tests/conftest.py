@@ -5,8 +5,9 @@
   and any other per-user state stay out of the real home directory.
 * ``REPLICATION_GIT_COMMIT`` is pinned, so datasets written a few seconds apart compare equal
   even if someone commits in between (the git commit is part of every dataset's metadata).
-* ``small_config(...)`` (also the fixture ``make_small_config``): a 5 x 5-point, 40-slot
-  scenario for fast end-to-end runs.
+* ``small_config(...)``: a 5 x 5-point, 40-slot scenario for fast end-to-end runs (import it
+  from ``conftest``);
+* ``interrupt_at``: a fixture that interrupts the next ``record_run`` at a chosen chunk.
 """
 
 from __future__ import annotations
@@ -44,8 +45,22 @@ def small_config(episodes: int = 3000, **sections):
 
 
 @pytest.fixture
-def make_small_config():
-    return small_config
+def interrupt_at(monkeypatch):
+    """``interrupt_at(E)``: the next ``record_run`` raises KeyboardInterrupt when it receives
+    the chunk starting at episode E (before writing it); ``interrupt_at(None)`` undoes it."""
+    from replication.storage.recorder import Recorder
+
+    orig = Recorder.on_chunk
+
+    def arm(first_episode):
+        def on_chunk(self, chunk, state):
+            if chunk.first_episode == first_episode:
+                raise KeyboardInterrupt
+            orig(self, chunk, state)
+
+        monkeypatch.setattr(Recorder, "on_chunk", orig if first_episode is None else on_chunk)
+
+    return arm
 
 
 def pytest_configure(config):
@@ -83,16 +98,16 @@ def reference_run(cfg, snapshot_at=()):
     episodes in ``snapshot_at``."""
     import numpy as np
 
-    from replication.mdp import build_tables
-    from replication.train import train
+    from replication.model.mdp import build_tables
+    from replication.learning.train import train
 
     tables = build_tables(cfg)
     parts: dict[str, list] = {}
     snaps = {}
 
     def on_chunk(chunk, state):
-        for k in ("uav", "eave", "action", "reward", "secrecy", "xi", "ret", "avg_secrecy",
-                  "landed", "landing_slot", "steps"):
+        for k in ("uav", "eave", "action", "reward", "secrecy_rate", "xi", "episode_return",
+                  "avg_secrecy_rate", "landed", "landing_slot", "steps"):
             parts.setdefault(k, []).append(np.array(getattr(chunk, k)))
         if state.episode in snapshot_at:
             snaps[state.episode] = state.q.copy()

@@ -4,7 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from replication import analysis, calibration, experiments, report
+from replication import experiments
+from replication.study import calibration, report
+from replication.study import metrics as analysis
 
 
 def test_block_means_non_overlapping():
@@ -83,7 +85,7 @@ def _curves(late_returns, n_blocks=40, seeds=4, landing=1.0):
         for s in range(seeds):
             for b in range(n_blocks):
                 rows.append({"alpha": alpha, "seed": s, "episode": (b + 1) * 1000,
-                             "return": level + s * 0.1, "avg_secrecy_rate": level / 1000,
+                             "episode_return": level + s * 0.1, "avg_secrecy_rate": level / 1000,
                              "landing_rate": landing, "landing_slot": 25.0})
     return pd.DataFrame(rows)
 

@@ -10,13 +10,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from replication import baselines as B
-from replication import channel
-from replication import compare as C
+from replication.model import optimum as B
+from replication.model import channel
+from replication.learning import learners as L
+from replication.study import comparison as C
 from replication.cli import main
 from replication.config import RunConfig
-from replication.mdp import build_tables, sample_eave_paths
-from replication.train import EpisodeChunk, initial_state, rollout, run_chunk, train
+from replication.model.mdp import build_tables, sample_eave_paths
+from replication.learning.train import EpisodeChunk, initial_state, rollout, run_chunk, train
 
 CFG = RunConfig()  # Sec. IV
 TABLES = build_tables(CFG)
@@ -120,10 +121,10 @@ def test_online_optimum_matches_game_tree_and_enumerated_eave_paths(seed, absorb
     traj = B.rollout_policy(t, plan.policy, paths)
     sc = B.score(t, traj, paths)
     assert sc.landed.all()
-    assert sc.avg_secrecy.mean() == pytest.approx(plan.expected_average(t), rel=1e-12)
+    assert sc.avg_secrecy_rate.mean() == pytest.approx(plan.expected_average(t), rel=1e-12)
     # ... and is at most the clairvoyant value, path by path
     _, clair = B.clairvoyant_optimum(t, paths, absorbing)
-    assert (clair >= sc.avg_secrecy - 1e-12).all()
+    assert (clair >= sc.avg_secrecy_rate - 1e-12).all()
 
 
 @pytest.mark.parametrize("seed", [None, 4])
@@ -189,7 +190,7 @@ def test_straight_line_by_hand():
     traj = B.straight_line(TABLES, 2)
     np.testing.assert_array_equal(np.column_stack(TABLES.uav.xy(traj[0])), np.c_[xs, ys])
     sc = B.score(TABLES, traj[:1], e[None])
-    assert sc.avg_secrecy[0] == pytest.approx(independent_average((xs, ys), e), rel=1e-12)
+    assert sc.avg_secrecy_rate[0] == pytest.approx(independent_average((xs, ys), e), rel=1e-12)
     assert sc.landed[0] and sc.landing_slot[0] == 25
 
 
@@ -209,7 +210,7 @@ def test_fly_hover_fly_by_hand():
     assert traj[-1] == TABLES.landing and (traj[:-1] != TABLES.landing).all()
     e = PATHS[1]
     sc = B.score(TABLES, traj[None], e[None])
-    assert sc.avg_secrecy[0] == pytest.approx(independent_average((x, y), e), rel=1e-12)
+    assert sc.avg_secrecy_rate[0] == pytest.approx(independent_average((x, y), e), rel=1e-12)
     assert sc.landing_slot[0] == N
 
 
@@ -217,7 +218,7 @@ def test_score_agrees_with_kernel_rollout_of_a_learner():
     q = train(CFG.replace(learning={"episodes": 300}, experiment={"eval_every": 0})).q
     ro = rollout(CFG, TABLES, q, PATHS)
     sc = B.score(TABLES, ro.uav.astype(np.int64), PATHS)
-    np.testing.assert_allclose(sc.avg_secrecy, ro.avg_secrecy, rtol=1e-12)
+    np.testing.assert_allclose(sc.avg_secrecy_rate, ro.avg_secrecy_rate, rtol=1e-12)
     np.testing.assert_array_equal(sc.landed, ro.landed)
     np.testing.assert_array_equal(sc.landing_slot, ro.landing_slot)
 
@@ -249,19 +250,19 @@ def test_all_policies_satisfy_9a_9c_and_baselines_9b(policies):
 
 def test_clairvoyant_bounds_every_landing_policy_on_every_path(policies):
     _, online, clair, clair_value = policies
-    np.testing.assert_allclose(B.score(TABLES, clair, PATHS).avg_secrecy, clair_value, rtol=1e-12)
+    np.testing.assert_allclose(B.score(TABLES, clair, PATHS).avg_secrecy_rate, clair_value, rtol=1e-12)
     for name, traj in online.items():
         sc = B.score(TABLES, traj, PATHS)
-        assert (clair_value[sc.landed] >= sc.avg_secrecy[sc.landed] - 1e-12).all(), name
+        assert (clair_value[sc.landed] >= sc.avg_secrecy_rate[sc.landed] - 1e-12).all(), name
 
 
 def test_online_optimum_beats_other_online_policies_in_expectation(policies):
     plan, online, _, _ = policies
-    best = B.score(TABLES, online["online_optimum"], PATHS).avg_secrecy
+    best = B.score(TABLES, online["online_optimum"], PATHS).avg_secrecy_rate
     se = best.std(ddof=1) / math.sqrt(len(best))
     assert abs(best.mean() - plan.expected_average(TABLES)) < 4 * se
     for name, traj in online.items():
-        d = best - B.score(TABLES, traj, PATHS).avg_secrecy  # paired (common eave paths)
+        d = best - B.score(TABLES, traj, PATHS).avg_secrecy_rate  # paired (common eave paths)
         assert d.mean() + 3 * d.std(ddof=1) / math.sqrt(len(d)) >= 0, name
 
 
@@ -278,7 +279,7 @@ def test_secrecy_weight_is_the_same_learning_as_scaling_r_sec():
     w = 4.0
     base = CFG.replace(learning={"episodes": 200, "q0": 2.0, "time_aware": True},
                        experiment={"eval_every": 0})
-    weighted = C.secrecy_weighted(base, w)
+    weighted = L.secrecy_weighted(base, w)
     assert weighted.reward.r_f == base.reward.r_f / w and weighted.learning.q0 == 0.5
     t_scaled = dataclasses.replace(build_tables(base), secrecy=TABLES.secrecy * w)
     runs = []
@@ -289,16 +290,16 @@ def test_secrecy_weight_is_the_same_learning_as_scaling_r_sec():
     np.testing.assert_array_equal(runs[0][0], w * runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
     np.testing.assert_array_equal(runs[0][2], runs[1][2])
-    assert C.secrecy_weighted(base, 1.0) is base
+    assert L.secrecy_weighted(base, 1.0) is base
 
 
 def test_learner_config_and_seeds():
-    lc = C.learner_config(CFG, C.LEARNERS["q_time_aware_secrecy_weighted"], episodes=50, seed=9)
+    lc = L.learner_config(CFG, L.LEARNERS["q_time_aware_secrecy_weighted"], episodes=50, seed=9)
     assert lc.learning.time_aware and lc.learning.episodes == 50 and lc.experiment.seed == 9
-    w = C.matched_secrecy_weight(CFG)
+    w = L.matched_secrecy_weight(CFG)
     assert lc.reward.zeta == pytest.approx(CFG.reward.zeta / w)
     assert w * TABLES.secrecy.max() == pytest.approx(CFG.reward.zeta / CFG.scenario.altitude_m)
-    assert C.matched_secrecy_weight(CFG.replace(reward={"zeta": 0.0})) == 1.0
+    assert L.matched_secrecy_weight(CFG.replace(reward={"zeta": 0.0})) == 1.0
     assert C.training_seeds(CFG, 3) == [0, 1, 2]
     assert C.training_seeds(CFG, [5, 7]) == [5, 7]
     with pytest.raises(ValueError):
@@ -319,7 +320,7 @@ def test_compare_table():
     assert (df["ci_low"] <= df["avg_secrecy_rate"] + 1e-15).all()
     assert (df["ci_high"] >= df["avg_secrecy_rate"] - 1e-15).all()
     assert row.loc["clairvoyant_optimum", "avg_secrecy_rate"] >= row["avg_secrecy_rate"].max()
-    assert row.loc["straight_line", "mean_landing_step"] == 25
+    assert row.loc["straight_line", "mean_landing_slot"] == 25
     assert row.loc["online_optimum", "exact_avg_secrecy_rate"] == pytest.approx(
         B.online_optimum(TABLES).expected_average(TABLES), rel=1e-12)
     assert np.isnan(row.loc["clairvoyant_optimum", "exact_avg_secrecy_rate"])
@@ -346,7 +347,7 @@ def test_cli_compare_json(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [r["policy"] for r in rows] == list(C.BASELINES) + ["q_learning"]
     assert set(rows[0]) == {"policy", "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
-                            "mean_landing_step"}
+                            "mean_landing_slot"}
 
 
 def test_cli_compare_table(capsys):
@@ -366,7 +367,7 @@ def test_cli_compare_bad_input_is_one_line_exit_2(argv, capsys):
 
 # ----------------------------------------------------------------------------- figures
 def test_figures_build(policies):
-    from replication import figures_baselines as F
+    from replication import figures as F
 
     _, online, clair, _ = policies
     trajs = {"online": online["online_optimum"][0], "clairvoyant": clair[0],
@@ -388,7 +389,7 @@ def test_policy_expectation_equals_average_over_all_eave_paths(time_indexed):
     paths = all_eave_paths(t)
     sc = B.score(t, B.rollout_policy(t, pol, paths), paths)
     avg, landed = B.policy_expectation(t, pol)
-    assert avg == pytest.approx(sc.avg_secrecy.mean(), rel=1e-12)
+    assert avg == pytest.approx(sc.avg_secrecy_rate.mean(), rel=1e-12)
     assert landed == pytest.approx(sc.landed.mean(), rel=1e-12)
 
 
@@ -399,7 +400,7 @@ def test_policy_expectation_of_a_learner_matches_kernel_rollouts_on_all_paths():
     paths = all_eave_paths(t)
     ro = rollout(cfg, t, q, paths)
     avg, landed = B.policy_expectation(t, B.greedy_policy(q))
-    assert avg == pytest.approx(ro.avg_secrecy.mean(), rel=1e-12)
+    assert avg == pytest.approx(ro.avg_secrecy_rate.mean(), rel=1e-12)
     assert landed == pytest.approx(ro.landed.mean(), rel=1e-12)
 
 

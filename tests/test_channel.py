@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from replication import channel
+from replication.model import channel
 from replication.config import ScenarioConfig
 
 TIGHT = dict(rel=1e-12, abs=1e-12)

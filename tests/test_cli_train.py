@@ -182,9 +182,9 @@ def test_json_summary_line(tmp_path, capsys, small_config):
     assert report["wall_s"] > 0
     # the figures agree with the stored per-episode summary (300 episodes < 1000-episode window)
     z = load_npz(out_dir)
-    assert len(z["return"]) == 300
+    assert len(z["episode_return"]) == 300
     assert report["steps"] == int(z["steps"].sum())
-    assert report["mean_return"] == pytest.approx(float(z["return"].mean()), rel=1e-12)
+    assert report["mean_return"] == pytest.approx(float(z["episode_return"].mean()), rel=1e-12)
     assert report["landing_rate"] == pytest.approx(float(z["landed"].mean()), rel=1e-12)
     assert report["avg_secrecy_rate"] == pytest.approx(float(z["avg_secrecy_rate"].mean()),
                                                        rel=1e-12)

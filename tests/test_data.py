@@ -13,8 +13,12 @@ import pandas as pd
 import pytest
 from conftest import reference_run, small_config
 
-from replication import channel, data, dataset
-from replication.data import DatasetError
+from replication import data
+from replication.model import channel
+from replication.storage import metadata, sample
+from replication.storage import writer as dataset
+from replication.storage.mcap_file import RunFile, open_run
+from replication.errors import DatasetError
 
 CFG = small_config(2300, experiment={"eval_every": 500, "seed": 4})
 REPO = Path(__file__).resolve().parent.parent
@@ -41,7 +45,7 @@ def test_steps_round_trip(run):
     np.testing.assert_array_equal(st["episode"], np.arange(CFG.learning.episodes))
     for name, key in (("uav_x", "uav_x"), ("uav_y", "uav_y"), ("eave_x", "eave_x"),
                       ("eave_y", "eave_y"), ("action", "action"), ("reward", "reward"),
-                      ("secrecy_rate", "secrecy")):
+                      ("secrecy_rate", "secrecy_rate")):
         assert st[name].shape == (CFG.learning.episodes, CFG.scenario.n_slots), name
         np.testing.assert_array_equal(st[name], ref[key], err_msg=name)
     assert st["uav_x"].dtype == np.int32 and st["reward"].dtype == np.float32
@@ -56,7 +60,7 @@ def test_evaluations_round_trip(run):
     for e, ro in evals.items():
         part = df[df["train_episode"] == e]
         np.testing.assert_array_equal(part["path"], np.arange(p))
-        np.testing.assert_array_equal(part["return"], ro.ret)
+        np.testing.assert_array_equal(part["episode_return"], ro.episode_return)
         np.testing.assert_array_equal(part["landed"], ro.landed)
         np.testing.assert_array_equal(part["landing_slot"], ro.landing_slot)
         st = data.load_evaluation_steps(run["path"], e)
@@ -126,8 +130,8 @@ def test_logged_secrecy_rates_match_channel_model(run):
 
 def test_returns_are_sums_of_logged_rewards(run):
     st = data.load_steps(run["path"], slice(0, 300))
-    df = data.load_episodes(run["path"], fields=["return"], episodes=slice(0, 300))
-    np.testing.assert_allclose(st["reward"].astype(np.float64).sum(axis=1), df["return"],
+    df = data.load_episodes(run["path"], fields=["episode_return"], episodes=slice(0, 300))
+    np.testing.assert_allclose(st["reward"].astype(np.float64).sum(axis=1), df["episode_return"],
                                rtol=1e-5, atol=1e-2)
 
 
@@ -137,10 +141,10 @@ def test_selections(run):
     sl = data.load_episodes(run["path"], episodes=slice(100, 200))
     pd.testing.assert_frame_equal(sl, full.iloc[100:200].reset_index(drop=True))
     picks = [2299, 5, 17]
-    df = data.load_episodes(run["path"], fields=["return", "landed"], episodes=picks)
-    assert list(df.columns) == ["episode", "return", "landed"]
+    df = data.load_episodes(run["path"], fields=["episode_return", "landed"], episodes=picks)
+    assert list(df.columns) == ["episode", "episode_return", "landed"]
     np.testing.assert_array_equal(df["episode"], picks)
-    np.testing.assert_array_equal(df["return"], full["return"].to_numpy()[picks])
+    np.testing.assert_array_equal(df["episode_return"], full["episode_return"].to_numpy()[picks])
     st = data.load_steps(run["path"], picks)
     np.testing.assert_array_equal(st["episode"], picks)
     np.testing.assert_array_equal(st["reward"], run["ref"]["steps"]["reward"][picks])
@@ -294,7 +298,7 @@ def test_cli_exit_2_on_garbage_checkpoint(tmp_path):
 
 def test_cli_main_maps_dataset_error_to_exit_2(monkeypatch, capsys, tmp_path):
     from replication import cli
-    from replication.commands import train as train_cmd
+    from replication.cli import train as train_cmd
 
     def boom(args):
         raise DatasetError(f"{tmp_path}/x.mcap: truncated MCAP file (no footer)")
@@ -309,15 +313,15 @@ def test_cli_main_maps_dataset_error_to_exit_2(monkeypatch, capsys, tmp_path):
 # ----------------------------------------------------------------------------- sample
 def test_sample_dataset_regenerates(tmp_path):
     """data/sample/ is a real run: regenerating it gives the same episode summaries."""
-    assert SAMPLE.exists(), "run replication.dataset.make_sample() to create it"
+    assert SAMPLE.exists(), "run replication.storage.sample.make_sample() to create it"
     sizes = sum(p.stat().st_size for p in SAMPLE.parent.glob("sample.*"))
     assert sizes < 5_000_000
-    result = dataset.make_sample(tmp_path, rrd=False)
+    result = sample.make_sample(tmp_path, rrd=False)
     fresh = data.load_episodes(result["path"])
     pd.testing.assert_frame_equal(fresh, data.load_episodes(SAMPLE), check_exact=True)
     pd.testing.assert_frame_equal(data.load_evaluations(result["path"]),
                                   data.load_evaluations(SAMPLE), check_exact=True)
-    assert data.load_config(SAMPLE) == dataset.sample_config()
+    assert data.load_config(SAMPLE) == sample.sample_config()
     assert data.run_info(SAMPLE)["log_steps"] == "all"
     np.testing.assert_array_equal(data.load_steps(SAMPLE, [0, 1999])["reward"],
                                   data.load_steps(result["path"], [0, 1999])["reward"])
@@ -326,15 +330,15 @@ def test_sample_dataset_regenerates(tmp_path):
 def test_summary_read_does_not_touch_step_chunks(run, monkeypatch):
     """load_episodes decompresses only /episode_summary chunks."""
     seen = []
-    orig = data._Run.chunk_data
+    orig = RunFile.chunk_data
 
     def spy(self, ci):
         seen.append(set(ci.message_index_offsets))
         return orig(self, ci)
 
-    monkeypatch.setattr(data._Run, "chunk_data", spy)
+    monkeypatch.setattr(RunFile, "chunk_data", spy)
     data.load_episodes(run["path"])
-    with data._open(run["path"]) as r:
+    with open_run(run["path"]) as r:
         sid = r.channel_id("/episode_summary")
     assert seen and all(s == {sid} for s in seen)
 
@@ -342,5 +346,5 @@ def test_summary_read_does_not_touch_step_chunks(run, monkeypatch):
 @pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
 def test_git_commit_unpinned(monkeypatch):
     monkeypatch.delenv("REPLICATION_GIT_COMMIT", raising=False)
-    c = dataset.git_commit()
+    c = metadata.git_commit()
     assert c == "unknown" or len(c.split("-")[0]) == 40

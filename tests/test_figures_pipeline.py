@@ -11,7 +11,7 @@ import nbformat
 import numpy as np
 import pytest
 
-from replication import pipeline, results
+from replication.study import pipeline, runs as results
 
 ROOT = Path(__file__).resolve().parent.parent
 FIGURES = ("fig2", "fig2_paths", "fig3", "fig4", "calibration", "comparison",

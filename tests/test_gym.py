@@ -8,11 +8,11 @@ gymnasium = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from replication import baselines as B  # noqa: E402
+from replication.model import optimum as B  # noqa: E402
 from replication.config import RunConfig  # noqa: E402
 from replication.gym import ENV_ID, SecureUAVEnv  # noqa: E402
-from replication.mdp import build_tables, sample_eave_paths  # noqa: E402
-from replication.train import (EpisodeChunk, initial_state, rollout, run_chunk,  # noqa: E402
+from replication.model.mdp import build_tables, sample_eave_paths  # noqa: E402
+from replication.learning.train import (EpisodeChunk, initial_state, rollout, run_chunk,  # noqa: E402
                                train)
 
 CFG = RunConfig()
@@ -80,7 +80,7 @@ def test_env_replays_kernel_training_episodes(cfg_fn, time_aware):
         np.testing.assert_array_equal([s[1] for s in steps], chunk.eave[ep, 1:len(steps) + 1])
         rewards = np.array([s[2] for s in steps])
         np.testing.assert_allclose(rewards, chunk.reward[ep, 1:len(steps) + 1], rtol=1e-6)
-        assert rewards.sum() == pytest.approx(chunk.ret[ep], rel=1e-12, abs=1e-9)
+        assert rewards.sum() == pytest.approx(chunk.episode_return[ep], rel=1e-12, abs=1e-9)
         term, trunc = steps[-1][3], steps[-1][4]
         assert term == bool(chunk.landed[ep]) and trunc == (not chunk.landed[ep])
         if term:
@@ -112,7 +112,7 @@ def test_env_replays_greedy_rollouts(time_aware):
             ret += r
             if term or trunc:
                 break
-        assert ret == pytest.approx(ro.ret[p], rel=1e-12, abs=1e-9)
+        assert ret == pytest.approx(ro.episode_return[p], rel=1e-12, abs=1e-9)
         assert term == bool(ro.landed[p])
 
 

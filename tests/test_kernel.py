@@ -2,15 +2,16 @@
 kernel against its pure-Python twin, determinism, chunking, and the logged episode buffers."""
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from replication import kernel, mdp
+from replication.learning import kernel
+from replication.model import mdp
 from replication.config import RunConfig
-from replication.mdp import DOWN, LEFT, RIGHT, STATIC, UP
-from replication.train import (EpisodeChunk, evaluation_paths, initial_state, python_twin,
+from replication.model.mdp import DOWN, LEFT, RIGHT, STATIC, UP
+from replication.learning.twin import python_twin
+from replication.learning.train import (EpisodeChunk, evaluation_paths, initial_state,
                                rollout, run_chunk, train)
 
 TWIN_TRAIN = python_twin(kernel.train_chunk)
@@ -27,30 +28,27 @@ def small_cfg(**learning):
 
 
 # ===================================================================== Eq. (15) by hand
-def line_world(n_slots):
+def line_world(n_slots, start=0):
     """Three UAV points on a line, 0 - 1 - 2 (landing), one static eave point.
 
     LEFT/RIGHT move along the line, UP/DOWN and moves past the ends leave the plane.
     """
     f, t = False, True
-    return SimpleNamespace(
+    return kernel.Model(
         uav_next=np.array([[0, 0, 1, 0, 0], [1, 0, 2, 1, 1], [2, 1, 2, 2, 2]], np.int32),
         uav_off=np.array([[f, t, f, t, t], [f, f, f, t, t], [f, f, t, t, t]]),
         eave_next=np.zeros((1, 5), np.int32),
         secrecy=np.array([[0.5], [1.5], [9.0]]),
         r_d=np.array([0.25, 0.5, 0.0]),
         d_l=np.array([6.0, 3.0, 0.0]),
-        start=0, landing=2, eave_start=0, n_slots=n_slots)
+        start=start, landing=2, eave_start=0, n_slots=n_slots)
 
 
 def run_line(fn, w, q, alpha=0.5, gamma=0.5, eta=1.0, r_pen=-10.0, r_f=100.0, xi=0.0, seed=0):
     buf = EpisodeChunk.allocate(1, w.n_slots)
-    xi_out = fn(q, w.uav_next, w.uav_off, w.eave_next, w.secrecy, w.r_d, w.d_l,
-                w.start, w.landing, w.eave_start, w.n_slots,
-                alpha, gamma, eta, r_pen, r_f, xi, 0.25, 0.0,
-                np.random.default_rng(seed), 1,
-                buf.uav, buf.eave, buf.action, buf.reward, buf.secrecy,
-                buf.xi, buf.ret, buf.avg_secrecy, buf.landed, buf.landing_slot, buf.steps)
+    xi_out = fn(q, w, kernel.Reward(eta=eta, r_pen=r_pen, r_f=r_f),
+                kernel.Schedule(alpha=alpha, gamma=gamma, xi_step=0.25, xi_f=0.0), xi,
+                np.random.default_rng(seed), 1, buf.kernel_out())
     return xi_out, buf
 
 
@@ -83,8 +81,8 @@ def test_eq15_by_hand_no_landing(fn):
     np.testing.assert_array_equal(b.uav[0], [0, 1, 1, 1])
     np.testing.assert_array_equal(b.action[0], [RIGHT, STATIC, STATIC, -1])
     np.testing.assert_array_equal(b.reward[0], [0.0, 1.0, 0.5, -1.0])
-    np.testing.assert_array_equal(b.secrecy[0], [0.5, 1.5, 1.5, 1.5])
-    assert b.ret[0] == 0.5 and b.avg_secrecy[0] == 1.25
+    np.testing.assert_array_equal(b.secrecy_rate[0], [0.5, 1.5, 1.5, 1.5])
+    assert b.episode_return[0] == 0.5 and b.avg_secrecy_rate[0] == 1.25
     assert b.steps[0] == 3 and not b.landed[0] and b.landing_slot[0] == 0
     assert b.xi[0] == 0.0 and xi_out == 0.0  # ξ logged before the decay; max(ξ_f, 0 - ¼) = 0
 
@@ -110,8 +108,8 @@ def test_eq15_by_hand_landing(fn):
     np.testing.assert_array_equal(b.uav[0], [0, 1, 2, 2])
     np.testing.assert_array_equal(b.action[0], [RIGHT, RIGHT, -1, -1])
     np.testing.assert_array_equal(b.reward[0], [0.0, 1.0, 100.0, 0.0])
-    np.testing.assert_array_equal(b.secrecy[0], [0.5, 1.5, 9.0, 9.0])
-    assert b.ret[0] == 101.0 and b.avg_secrecy[0] == 5.0
+    np.testing.assert_array_equal(b.secrecy_rate[0], [0.5, 1.5, 9.0, 9.0])
+    assert b.episode_return[0] == 101.0 and b.avg_secrecy_rate[0] == 5.0
     assert b.steps[0] == 2 and b.landed[0] and b.landing_slot[0] == 3
 
 
@@ -131,7 +129,7 @@ def test_eq15_by_hand_boundary_penalty(fn):
     assert np.count_nonzero(q) == 1
     np.testing.assert_array_equal(b.uav[0], [0, 0])
     np.testing.assert_array_equal(b.reward[0], [0.0, -15.25])
-    assert b.ret[0] == -15.25
+    assert b.episode_return[0] == -15.25
 
 
 @BOTH
@@ -181,17 +179,14 @@ def test_exploration_actions_match_uniform_draws(fn, seed, xi):
 def test_tie_breaking_uniform_d12():
     """D12: with all Q equal and ξ = 0, training picks the greedy action uniformly among ties.
     One decision per episode from point 1 of a 2-slot line world."""
-    w = line_world(2)
-    w.start = 1
+    w = line_world(2, start=1)
     counts = np.zeros(5, int)
     rng = np.random.default_rng(5)
     for _ in range(4000):
         buf = EpisodeChunk.allocate(1, 2)
-        kernel.train_chunk(np.zeros((1, 3, 1, 5)), w.uav_next, w.uav_off, w.eave_next,
-                           w.secrecy, w.r_d, w.d_l, w.start, w.landing, w.eave_start, 2,
-                           0.5, 0.5, 1.0, -10.0, 100.0, 0.0, 0.0, 0.0, rng, 1,
-                           buf.uav, buf.eave, buf.action, buf.reward, buf.secrecy, buf.xi,
-                           buf.ret, buf.avg_secrecy, buf.landed, buf.landing_slot, buf.steps)
+        kernel.train_chunk(np.zeros((1, 3, 1, 5)), w, kernel.Reward(eta=1.0, r_pen=-10.0, r_f=100.0),
+                           kernel.Schedule(alpha=0.5, gamma=0.5, xi_step=0.0, xi_f=0.0), 0.0,
+                           rng, 1, buf.kernel_out())
         counts[buf.action[0, 0]] += 1
     # each of the five with probability 1/5: sd = sqrt(4000 * 0.16) = 25
     np.testing.assert_allclose(counts, 800, atol=125)
@@ -430,10 +425,11 @@ def test_same_seed_identical_different_seed_differs():
     assert q1.tobytes() == q2.tobytes()
     assert [ep for ep, _ in e1] == [100, 200, 300]
     for (_, r1), (_, r2) in zip(e1, e2):
-        assert r1.uav.tobytes() == r2.uav.tobytes() and r1.ret.tobytes() == r2.ret.tobytes()
+        assert (r1.uav.tobytes() == r2.uav.tobytes()
+                and r1.episode_return.tobytes() == r2.episode_return.tobytes())
     s3, q3, _ = summary_and_q(cfg.replace(experiment=dict(seed=10)))
     assert not np.array_equal(q1, q3)
-    assert not s1["return"].equals(s3["return"])
+    assert not s1["episode_return"].equals(s3["episode_return"])
 
 
 def collect(cfg, chunk_episodes):
@@ -498,20 +494,20 @@ def test_buffers_start_and_shapes(logged):
 
 def test_buffers_secrecy_and_average(logged):
     cfg, t, res, a = logged
-    sec = a["secrecy"]
+    sec = a["secrecy_rate"]
     np.testing.assert_array_equal(sec, t.secrecy[a["uav"], a["eave"]].astype(np.float32))
     # Eq. (8) over all N slots (D9); the logged row is float32, the average float64
-    np.testing.assert_allclose(a["avg_secrecy"], sec.astype(np.float64).mean(axis=1),
+    np.testing.assert_allclose(a["avg_secrecy_rate"], sec.astype(np.float64).mean(axis=1),
                                rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(a["avg_secrecy"], t.secrecy[a["uav"], a["eave"]].mean(axis=1),
+    np.testing.assert_allclose(a["avg_secrecy_rate"], t.secrecy[a["uav"], a["eave"]].mean(axis=1),
                                rtol=1e-12, atol=1e-14)
 
 
 def test_buffers_rewards_sum_to_return(logged):
     cfg, t, res, a = logged
-    np.testing.assert_allclose(a["reward"].astype(np.float64).sum(axis=1), a["ret"],
+    np.testing.assert_allclose(a["reward"].astype(np.float64).sum(axis=1), a["episode_return"],
                                rtol=1e-5, atol=1e-3)
-    assert np.array_equal(a["ret"], res.summary["return"].to_numpy())
+    assert np.array_equal(a["episode_return"], res.summary["episode_return"].to_numpy())
 
 
 def test_buffers_steps_and_landing(logged):
@@ -577,10 +573,10 @@ def test_rollout_buffers_consistent():
     paths = evaluation_paths(cfg, t)
     ro = rollout(cfg, t, q, paths)
     np.testing.assert_array_equal(ro.eave, paths)
-    np.testing.assert_array_equal(ro.secrecy, t.secrecy[ro.uav, ro.eave].astype(np.float32))
-    np.testing.assert_allclose(ro.avg_secrecy, t.secrecy[ro.uav, ro.eave].mean(axis=1),
+    np.testing.assert_array_equal(ro.secrecy_rate, t.secrecy[ro.uav, ro.eave].astype(np.float32))
+    np.testing.assert_allclose(ro.avg_secrecy_rate, t.secrecy[ro.uav, ro.eave].mean(axis=1),
                                rtol=1e-12)
-    np.testing.assert_allclose(ro.reward.astype(np.float64).sum(axis=1), ro.ret, rtol=1e-5,
+    np.testing.assert_allclose(ro.reward.astype(np.float64).sum(axis=1), ro.episode_return, rtol=1e-5,
                                atol=1e-3)
     assert np.all(ro.uav[:, 0] == t.start)
     # deterministic given the eave path: the greedy action is the lowest-index argmax (D12)

@@ -18,7 +18,7 @@ from google.protobuf import descriptor_pb2
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from replication import dataset, schema, wire
+from replication.storage import writer as dataset, schema, wire
 
 N = 12
 
@@ -206,14 +206,14 @@ def test_plain_mcap_readers_decode_episodes(run):
         e = p.episode
         assert ch.message_encoding == "protobuf"
         assert m.log_time == m.publish_time == e * 10**9 and m.sequence == e
-        assert p.xi == summary["xi"][e] and p.episode_return == summary["return"][e]
+        assert p.xi == summary["xi"][e] and p.episode_return == summary["episode_return"][e]
         assert p.avg_secrecy_rate == summary["avg_secrecy_rate"][e]
         assert p.landed == summary["landed"][e]
         assert p.landing_slot == summary["landing_slot"][e] and p.steps == summary["steps"][e]
         assert list(p.uav_x) == s["uav_x"][e].tolist() and list(p.eave_y) == s["eave_y"][e].tolist()
         assert list(p.action) == s["action"][e].tolist()
         np.testing.assert_array_equal(np.array(p.reward, np.float32), s["reward"][e])
-        np.testing.assert_array_equal(np.array(p.secrecy_rate, np.float32), s["secrecy"][e])
+        np.testing.assert_array_equal(np.array(p.secrecy_rate, np.float32), s["secrecy_rate"][e])
         assert len(p.uav_y) == CFG.scenario.n_slots
     assert [p.episode for _, _, p in msgs] == list(range(CFG.learning.episodes))
 
@@ -222,7 +222,7 @@ def test_plain_mcap_readers_decode_summaries_and_evaluations(run):
     ref = run["ref"]
     blocks = _decoded(run["path"], "/episode_summary")
     ret = np.concatenate([np.array(p.episode_return) for _, _, p in blocks])
-    np.testing.assert_array_equal(ret, ref["summary"]["return"].to_numpy())
+    np.testing.assert_array_equal(ret, ref["summary"]["episode_return"].to_numpy())
     assert [p.first_episode for _, _, p in blocks] == [0, 1000, 2000]
     evals = _decoded(run["path"], "/evaluation")
     assert sorted(ref["evals"]) == [700, 1400, 2100, 2500]
@@ -230,7 +230,7 @@ def test_plain_mcap_readers_decode_summaries_and_evaluations(run):
     for _, m, p in evals:
         ro = ref["evals"][p.train_episode]
         assert m.log_time == p.train_episode * 10**9
-        assert p.episode_return == ro.ret[p.path] and p.landed == ro.landed[p.path]
+        assert p.episode_return == ro.episode_return[p.path] and p.landed == ro.landed[p.path]
         assert list(p.action) == ro.action[p.path].tolist()
         assert p.steps == int((ro.action[p.path] >= 0).sum())
 
@@ -275,13 +275,10 @@ def test_same_seed_same_bytes_other_seed_differs(tmp_path, run):
     assert sha256(tmp_path / "b" / "run.mcap") != sha256(run["path"])
 
 
-def test_bulk_records_and_writer_thread_do_not_change_bytes(tmp_path, run, monkeypatch):
-    """add_records == one Writer.add_message per message; writer thread == in-line writes."""
+def test_bulk_records_do_not_change_bytes(tmp_path, run):
+    """add_records == one Writer.add_message per message."""
     dataset.record_run(CFG, tmp_path / "plain", rrd=False, _bulk=False)
     assert sha256(tmp_path / "plain" / "run.mcap") == sha256(run["path"])
-    monkeypatch.setattr(dataset, "WRITER_THREAD", not dataset.WRITER_THREAD)
-    dataset.record_run(CFG, tmp_path / "other", rrd=False)
-    assert sha256(tmp_path / "other" / "run.mcap") == sha256(run["path"])
 
 
 def test_snapshots_and_time_aware_final_only(tmp_path):

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from replication import mdp
+from replication.model import mdp
 from replication.config import RunConfig
-from replication.mdp import DOWN, LEFT, RIGHT, STATIC, UP
-from replication.train import train
+from replication.model.mdp import DOWN, LEFT, RIGHT, STATIC, UP
+from replication.learning.train import train
 
 # Sec. IV values; the unreported weights are pinned to round numbers (zeta = 50, eta = 1) so the
 # hand arithmetic below stays readable (the calibrated defaults are D3-D4 in paper/deviations.md).

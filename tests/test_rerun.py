@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replication import rerun_log as rl
+from replication.storage import recording as rl
+from replication.storage.format import logged_episodes
+from replication.storage.rerun_scene import EPISODE_SCALARS, EVAL_SCALARS
 from replication.cli import main
 from replication.config import RunConfig
-from replication.mdp import build_tables
-from replication.train import train
 
 EPISODES, EVAL_EVERY, EVAL_PATHS, EVERY = 300, 100, 4, 50
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -50,7 +50,7 @@ def hermetic_env(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run_mcap(tmp_path_factory, hermetic_env) -> Path:
     """A small MCAP dataset with every episode's steps; record_run also writes its .rrd."""
-    from replication.dataset import record_run
+    from replication.storage.writer import record_run
 
     out = tmp_path_factory.mktemp("run")
     info = record_run(small_config(), out, log_steps="all", rrd_every=EVERY)
@@ -101,12 +101,12 @@ def test_default_recording_layout(run_mcap):
 
     # every episode's scalars, on episode and global_step
     n = small_config().scenario.n_slots
-    for name in rl.EPISODE_SCALARS:
+    for name in EPISODE_SCALARS:
         c = chunks[f"/episodes/{name}"]
         assert rows(c) == EPISODES
         assert np.array_equal(np.sort(index_values(c, "episode")), np.arange(EPISODES))
         assert np.array_equal(np.sort(index_values(c, "global_step")), np.arange(EPISODES) * n)
-    for name in rl.EVAL_SCALARS:
+    for name in EVAL_SCALARS:
         assert rows(chunks[f"/evaluations/{name}"]) == EPISODES // EVAL_EVERY
 
     # every EVERY-th training flight and the last; every evaluation at a multiple of EVERY
@@ -145,17 +145,6 @@ def test_default_recording_layout(run_mcap):
     assert len(area.to_pylist()[0]) == 25
 
 
-def test_recording_matches_in_memory_run(run_mcap, tmp_path):
-    """The MCAP-facing wrapper and the in-memory path (train + FlightSampler) agree exactly."""
-    cfg = small_config()
-    sampler = rl.FlightSampler(build_tables(cfg), rl.sampled_episodes(EPISODES, EVERY))
-    result = train(cfg, on_chunk=sampler)
-    mem = tmp_path / "mem.rrd"
-    rl.write_result_recording(mem, result, sampler, every=EVERY)
-    proc = rrd_compare(run_mcap.with_suffix(".rrd"), mem)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-
-
 def test_same_data_compares_equal_and_different_data_not(run_mcap, tmp_path):
     a, b, c = tmp_path / "a.rrd", tmp_path / "b.rrd", tmp_path / "c.rrd"
     rl.write_run_recording(run_mcap, a, every=EVERY)
@@ -191,7 +180,7 @@ def test_steps_cadence_and_sampling():
     assert rl.sampled_evaluations([300, 100, 200], 200) == [200, 300]
     assert rl.shown_episodes(1000, "every:10", 100).tolist() == list(range(0, 1000, 100)) + [990]
     assert rl.shown_episodes(1000, "none", 100).size == 0
-    assert rl.logged_episodes(25, "every:10").tolist() == [0, 10, 20]
+    assert logged_episodes(25, "every:10").tolist() == [0, 10, 20]
 
 
 # ----------------------------------------------------------------------------- view
@@ -306,7 +295,7 @@ def test_view_web_serves_the_viewer(run_mcap, tmp_path):
 def test_view_of_a_dataset_with_sparse_steps(tmp_path, capsys):
     """log_steps=every:K keeps step arrays for e % K == 0 only: a selection gets every
     episode's scalars and the flights that exist; the default .rrd thins to that cadence."""
-    from replication.dataset import record_run
+    from replication.storage.writer import record_run
 
     cfg = small_config("sparse").replace(learning={"episodes": 60},
                                          experiment={"eval_every": 30})

@@ -5,6 +5,7 @@ bytes identical to an uninterrupted run. Existing outputs are never overwritten 
 from __future__ import annotations
 
 import hashlib
+import os
 import signal
 import subprocess
 import sys
@@ -15,9 +16,11 @@ import pytest
 import tomli_w
 from conftest import small_config
 
-from replication import data, dataset
-from replication.data import DatasetError
-from replication.storage import OutputExistsError
+from replication import data
+from replication.storage import writer as dataset
+from replication.errors import DatasetError
+from replication.storage.checkpoint import CHECKPOINT_NAME, HOLD_ENV
+from replication.errors import OutputExistsError
 
 #: 12 segments of 10,000 episodes in the small scenario: a few seconds in a subprocess.
 LONG = small_config(120_000, experiment={"eval_every": 1000})
@@ -54,15 +57,22 @@ def reference(tmp_path_factory):
     return refs
 
 
-def _start_and_wait_for_checkpoint(cmd, part: Path, sig: int) -> subprocess.Popen:
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (part / "checkpoint.pkl").exists():
+def _start_and_wait_for_checkpoint(cmd, part: Path, hold: Path, sig: int) -> subprocess.Popen:
+    """Start the run with the test hook that holds it after its first checkpoint
+    (:data:`replication.storage.checkpoint.HOLD_ENV`), wait for that observable state, then
+    send ``sig``: no race with a run that finishes first, however busy the machine."""
+    env = {**os.environ, HOLD_ENV: str(hold)}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    deadline = time.monotonic() + 300
+    while not hold.exists():
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no checkpoint within 120 s"
-        time.sleep(0.005)
+        assert time.monotonic() < deadline, "no checkpoint within 300 s"
+        time.sleep(0.01)
+    assert (part / CHECKPOINT_NAME).exists()
     proc.send_signal(sig)
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=120)
+    hold.unlink(missing_ok=True)
     return proc
 
 
@@ -72,13 +82,13 @@ def test_killed_subprocess_resumes_byte_identical(tmp_path, reference, sig):
     out = tmp_path / "out"
     final = out / "run.mcap"
     part = dataset.partial_dir(LONG, out)
-    proc = _start_and_wait_for_checkpoint(train_cmd(config, out), part, sig)
+    proc = _start_and_wait_for_checkpoint(train_cmd(config, out), part, tmp_path / "held", sig)
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
     else:
         assert proc.returncode == 130, proc.stderr
     assert not final.exists()  # nothing at the final path
-    assert (part / "checkpoint.pkl").exists() and (part / "run.mcap").exists()
+    assert (part / CHECKPOINT_NAME).exists() and (part / "run.mcap").exists()
     # without --resume the leftover run is not silently discarded
     again = cli(config, out)
     assert again.returncode == 2 and "--resume" in again.stderr
@@ -91,23 +101,14 @@ def test_killed_subprocess_resumes_byte_identical(tmp_path, reference, sig):
     assert [p.name for p in out.iterdir()] == ["run.mcap"]
 
 
-@pytest.mark.parametrize("thread", [False, True], ids=["inline", "writer-thread"])
 @pytest.mark.parametrize("stop_at", [5_000, 10_000, 17_000, 24_000])
-def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_at, thread):
+def test_interrupt_anywhere_then_resume(tmp_path, reference, interrupt_at, stop_at):
     """Interrupted before the first checkpoint, right after one, mid-segment, near the end."""
-    monkeypatch.setattr(dataset, "WRITER_THREAD", thread)
-    orig = dataset._Recorder.on_chunk
-
-    def on_chunk(self, chunk, state):
-        if chunk.first_episode == stop_at:
-            raise KeyboardInterrupt
-        orig(self, chunk, state)
-
-    monkeypatch.setattr(dataset._Recorder, "on_chunk", on_chunk)
+    interrupt_at(stop_at)
     with pytest.raises(KeyboardInterrupt):
         dataset.record_run(SHORT, tmp_path, rrd=False)
     assert not (tmp_path / "run.mcap").exists()
-    monkeypatch.setattr(dataset._Recorder, "on_chunk", orig)
+    interrupt_at(None)
     result = dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
     assert sha256(tmp_path / "run.mcap") == reference["short"]
     assert result["episodes"] == 25_000
@@ -115,43 +116,16 @@ def test_interrupt_anywhere_then_resume(tmp_path, reference, monkeypatch, stop_a
     assert result["steps"] == data.run_info(tmp_path / "run.mcap")["result"]["steps"]
 
 
-def test_checkpoint_in_training_thread_same_bytes(tmp_path, reference, monkeypatch):
-    """With the writer thread, the large-Q path (checkpoint written by the training thread, no
-    Q copy) changes nothing in the file, and resumes like the other."""
-    monkeypatch.setattr(dataset, "WRITER_THREAD", True)
-    monkeypatch.setattr(dataset, "SYNC_CHECKPOINT_Q_BYTES", 0)
-    orig = dataset._Recorder.on_chunk
-
-    def on_chunk(self, chunk, state):
-        if chunk.first_episode == 21_000:
-            raise KeyboardInterrupt
-        orig(self, chunk, state)
-
-    monkeypatch.setattr(dataset._Recorder, "on_chunk", on_chunk)
-    with pytest.raises(KeyboardInterrupt):
-        dataset.record_run(SHORT, tmp_path, rrd=False)
-    monkeypatch.setattr(dataset._Recorder, "on_chunk", orig)
-    dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
-    assert sha256(tmp_path / "run.mcap") == reference["short"]
-
-
 def test_resume_without_checkpoint_starts_over(tmp_path, reference):
     result = dataset.record_run(SHORT, tmp_path, rrd=False, resume=True)
     assert sha256(Path(result["path"])) == reference["short"]
 
 
-def test_resume_refuses_other_config_and_damaged_partials(tmp_path, monkeypatch):
-    orig = dataset._Recorder.on_chunk
-
-    def on_chunk(self, chunk, state):
-        if chunk.first_episode == 12_000:
-            raise KeyboardInterrupt
-        orig(self, chunk, state)
-
-    monkeypatch.setattr(dataset._Recorder, "on_chunk", on_chunk)
+def test_resume_refuses_other_config_and_damaged_partials(tmp_path, interrupt_at):
+    interrupt_at(12_000)
     with pytest.raises(KeyboardInterrupt):
         dataset.record_run(SHORT, tmp_path, rrd=False)
-    monkeypatch.setattr(dataset._Recorder, "on_chunk", orig)
+    interrupt_at(None)
     part = dataset.partial_dir(SHORT, tmp_path)
     # a different config (same run name) is refused, naming the differing field
     other = SHORT.replace(learning={"alpha": 0.1})

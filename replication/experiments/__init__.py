@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
-from ..config import ConfigError, RunConfig
+from ..config import RunConfig
+from ..errors import ConfigError
 
 NAMES = ("calibration", "fig2", "fig3_fig4", "extensions")
 

@@ -1,0 +1,114 @@
+"""``replication train``: one training run of Algorithm 1 from a config file and/or flags.
+
+Writes the run's MCAP dataset ``<out>/<run>.mcap`` (see :mod:`replication.storage.writer`),
+plus the Rerun recording ``<out>/<run>.rrd``. The default
+``--out`` is ``data/runs/<experiment.name>``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from .. import config as C
+from ..config import RunConfig, load_config
+from ..errors import UserError
+from ..storage.format import parse_log_steps
+
+#: flag -> (section, field, type)
+OVERRIDES = {
+    "alpha": ("learning", "alpha", float),
+    "gamma": ("learning", "gamma", float),
+    "episodes": ("learning", "episodes", int),
+    "q0": ("learning", "q0", float),
+    "xi0": ("learning", "xi0", float),
+    "xi_f": ("learning", "xi_f", float),
+    "zeta": ("reward", "zeta", float),
+    "eta": ("reward", "eta", float),
+    "seed": ("experiment", "seed", int),
+    "name": ("experiment", "name", str),
+    "run": ("experiment", "run", str),
+}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train one run of Algorithm 1",
+                       description="Train one run of Algorithm 1 (Q-learning trajectory design) "
+                                   "and write its MCAP dataset.")
+    p.add_argument("--config", type=Path, help="run config (.toml or .json); flags override it")
+    docs = {sec: C.field_docs(typ) for sec, typ in (
+        ("learning", C.LearningConfig), ("reward", C.RewardConfig),
+        ("experiment", C.ExperimentConfig))}
+    for flag, (section, fld, typ) in OVERRIDES.items():
+        default = getattr(getattr(C.RunConfig(), section), fld)
+        p.add_argument(f"--{flag.replace('_', '-')}", dest=flag, type=typ, default=None,
+                       metavar=typ.__name__.upper(),
+                       help=f"{docs[section].get(fld, '')} (default {default})".replace("%", "%%"))
+    p.add_argument("--time-aware", action="store_true", default=None,
+                   help="add the slot index to the state (extension, D10)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: data/runs/<experiment name>)")
+    p.add_argument("--log-steps", default="all", metavar="all|none|every:K",
+                   help="per-slot arrays to keep in /episode: all (default), none, or every K-th "
+                        "episode")
+    p.add_argument("--rrd-every", type=int, default=None, metavar="K",
+                   help="Rerun recording: trajectories of every K-th episode")
+    p.add_argument("--no-rrd", action="store_true", help="do not write the Rerun recording")
+    p.add_argument("--force", action="store_true",
+                   help="replace existing outputs and discard an interrupted run")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--json", action="store_true", help="print a one-line JSON summary")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def resolve_config(args) -> RunConfig:
+    cfg = load_config(args.config) if args.config else RunConfig()
+    changes: dict[str, dict] = {}
+    for flag, (section, fld, _) in OVERRIDES.items():
+        value = getattr(args, flag)
+        if value is not None:
+            changes.setdefault(section, {})[fld] = value
+    if args.time_aware:
+        changes.setdefault("learning", {})["time_aware"] = True
+    return cfg.replace(**changes) if changes else cfg
+
+
+def output_dir(cfg: RunConfig, out: Path | None) -> Path:
+    return out if out is not None else Path("data") / "runs" / cfg.experiment.name
+
+
+def run(args) -> int:
+    from ..storage.writer import partial_dir, record_run
+
+    cfg = resolve_config(args)
+    parse_log_steps(args.log_steps)
+    if args.rrd_every is not None and args.rrd_every < 1:
+        raise UserError(f"--rrd-every must be >= 1, got {args.rrd_every}")
+    out = output_dir(cfg, args.out)
+    try:
+        result = record_run(cfg, out, log_steps=args.log_steps, force=args.force,
+                            resume=args.resume,
+                            progress=not args.no_progress and sys.stderr.isatty(),
+                            rrd_every=args.rrd_every, rrd=not args.no_rrd)
+    except KeyboardInterrupt:
+        if (partial_dir(cfg, out) / "checkpoint.pkl").exists():
+            sys.stderr.write("replication: the last checkpoint is kept; add --resume to the same "
+                             "command to continue\n")
+        raise
+    report = {k: result[k] for k in ("episodes", "final_window", "mean_return", "landing_rate",
+                                     "avg_secrecy_rate", "mean_landing_slot", "steps")}
+    report = {k: (None if isinstance(v, float) and v != v else v) for k, v in report.items()}
+    report.update(wall_s=round(result["wall_s"], 3), kernel_s=round(result["kernel_s"], 3),
+                  output=result["path"], rrd=result["rrd"])
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"{cfg.experiment.name}/{cfg.experiment.run}: {report['episodes']} episodes in "
+              f"{result['wall_s']:.1f} s; last {report['final_window']} episodes: mean return "
+              f"{report['mean_return']:.1f}, landing rate {report['landing_rate']:.3f}, "
+              f"average secrecy rate {report['avg_secrecy_rate']:.4f} bit/s/Hz -> "
+              f"{result['path']}")
+    return 0

@@ -1,0 +1,233 @@
+"""``replication view``: a Rerun recording of a run's MCAP dataset, opened in the viewer.
+
+Without ``--episodes`` / ``--episode`` it opens the run's default recording ``<run>.rrd``
+(rebuilt when missing or older than the .mcap); with them it builds a recording of exactly those
+training episodes (and of the evaluations made after them), any episode of the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+
+DEFAULT_MAX_EPISODES = 1000
+
+
+def register(sub) -> None:
+    from ..storage.recording import DEFAULT_EVERY, DEFAULT_PATHS
+
+    p = sub.add_parser(
+        "view", help="open a run's MCAP dataset in the Rerun viewer",
+        description="Build a Rerun recording (.rrd) of a run's MCAP dataset and open it: the "
+                    "viewer when a display is available, else print how to open it.")
+    p.add_argument("mcap", type=Path, metavar="RUN.mcap", help="a run's MCAP dataset")
+    sel = p.add_mutually_exclusive_group()
+    sel.add_argument("--episodes", type=_episode_range, metavar="A:B",
+                     help="training episodes A <= E < B (0-based, like a Python slice; A or B "
+                          "may be omitted)")
+    sel.add_argument("--episode", type=_episode_number, metavar="N",
+                     help="one training episode (0-based)")
+    p.add_argument("--every", type=_positive, default=DEFAULT_EVERY, metavar="K",
+                   help=f"default recording: show every K-th training episode and evaluation "
+                        f"(default {DEFAULT_EVERY})")
+    p.add_argument("--paths", type=_positive, default=DEFAULT_PATHS, metavar="P",
+                   help=f"eave paths shown per evaluation (default {DEFAULT_PATHS})")
+    p.add_argument("--max-episodes", type=_positive, default=DEFAULT_MAX_EPISODES, metavar="N",
+                   help=f"refuse selections of more episodes (default {DEFAULT_MAX_EPISODES})")
+    p.add_argument("--out", type=Path, metavar="FILE.rrd",
+                   help="where to write the recording (default: next to the .mcap)")
+    p.add_argument("--rebuild", action="store_true",
+                   help="rebuild the default recording even if it is up to date")
+    p.add_argument("--no-open", action="store_true", help="only write the recording")
+    p.add_argument("--web", action="store_true",
+                   help="serve the web viewer at http://127.0.0.1:PORT until interrupted "
+                        "(works without a display; open the printed URL in any browser)")
+    p.add_argument("--port", type=_port, default=9090, help="web viewer port (default 9090)")
+    p.add_argument("--grpc-port", type=_port, default=None,
+                   help="gRPC port of the web viewer's data server (default: a free port)")
+    p.set_defaults(func=run)
+
+
+# ----------------------------------------------------------------------------- argument types
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def _positive(text: str) -> int:
+    v = _int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _port(text: str) -> int:
+    v = _int(text)
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"not a TCP port: {v}")
+    return v
+
+
+def _episode_number(text: str) -> tuple[int, int]:
+    v = _int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"episode must be >= 0, got {v}")
+    return (v, v + 1)
+
+
+def _episode_range(text: str) -> tuple[int | None, int | None]:
+    a, colon, b = text.partition(":")
+    if not colon:
+        raise argparse.ArgumentTypeError(f"expected A:B, got {text!r}")
+    start = _int(a) if a.strip() else None
+    stop = _int(b) if b.strip() else None
+    if (start is not None and start < 0) or (stop is not None and stop < 0):
+        raise argparse.ArgumentTypeError(f"episodes must be >= 0, got {text!r}")
+    if start is not None and stop is not None and stop <= start:
+        raise argparse.ArgumentTypeError(f"empty range {text!r} (need A < B)")
+    return (start, stop)
+
+
+# ----------------------------------------------------------------------------- command
+
+def resolve_range(spec: tuple[int | None, int | None], total: int, mcap: Path,
+                  max_episodes: int) -> tuple[int, int]:
+
+    start = 0 if spec[0] is None else spec[0]
+    stop = total if spec[1] is None else spec[1]
+    if total == 0:
+        raise UserError(f"{mcap}: the run has no episodes")
+    if start >= total or stop > total:
+        bad = start if start >= total else stop - 1
+        raise UserError(f"{mcap}: episode {bad} is out of range (the run has episodes "
+                        f"0..{total - 1})")
+    if stop <= start:
+        raise UserError(f"{mcap}: empty episode range {start}:{stop}")
+    if stop - start > max_episodes:
+        raise UserError(f"{mcap}: {stop - start} episodes selected, more than --max-episodes "
+                        f"{max_episodes}; narrow --episodes or raise --max-episodes")
+    return start, stop
+
+
+def run(args) -> int:
+
+    mcap = args.mcap
+    if not mcap.is_file():
+        raise UserError(f"{mcap}: no such file" if not mcap.exists() else f"{mcap}: not a file")
+    out = build(args)  # DatasetError (one line naming the file) -> exit 2 in cli.main
+    return open_recording(out, args)
+
+
+def build(args) -> Path:
+    from .. import data
+    from ..storage import recording as rerun_log
+
+    mcap = args.mcap
+    spec = args.episodes or args.episode
+    if spec is None:
+        out = args.out or rerun_log.default_rrd_path(mcap)
+        reuse = (args.out is None and not args.rebuild and args.every == rerun_log.DEFAULT_EVERY
+                 and args.paths == rerun_log.DEFAULT_PATHS and out.exists()
+                 and out.stat().st_mtime >= mcap.stat().st_mtime)
+        if reuse:
+            data.load_config(mcap)  # still reject a damaged dataset
+            return out
+        _check_folder(out)
+        stats = rerun_log.write_run_recording(mcap, out, every=args.every, paths=args.paths)
+    else:
+        total = _episode_count(mcap)
+        start, stop = resolve_range(spec, total, mcap, args.max_episodes)
+        out = args.out or mcap.with_name(f"{mcap.stem}.episodes_{start}-{stop}.rrd")
+        _check_folder(out)
+        stats = rerun_log.write_episodes_recording(mcap, out, start, stop, paths=args.paths)
+    print(f"wrote {out} ({stats.bytes / 1e6:.1f} MB: {_n(stats.episodes, 'episode')}, "
+          f"{_n(stats.training_flights, 'training flight')}, "
+          f"{_n(stats.evaluations, 'evaluation')})")
+    return out
+
+
+def _n(k: int, noun: str) -> str:
+    return f"{k} {noun}{'' if k == 1 else 's'}"
+
+
+def _episode_count(mcap: Path) -> int:
+    from .. import data
+
+    df = data.load_episodes(mcap, fields=["episode"])
+    return int(df["episode"].max()) + 1 if len(df) else 0
+
+
+def _check_folder(out: Path) -> None:
+
+    if out.suffix != ".rrd":
+        raise UserError(f"--out {out}: the file name must end in .rrd")
+    folder = out.parent if str(out.parent) else Path(".")
+    if out.exists() and out.is_dir():
+        raise UserError(f"--out {out} is a folder")
+    if folder.exists() and not os.access(folder, os.W_OK):
+        raise UserError(f"cannot write in {folder}; choose another place with --out")
+
+
+def rerun_executable() -> str:
+    exe = Path(sys.executable).with_name("rerun")
+    return str(exe) if exe.exists() else (shutil.which("rerun") or "rerun")
+
+
+def has_display(env=None) -> bool:
+    env = os.environ if env is None else env
+    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def web_command(rrd: Path, port: int, grpc_port: int) -> list[str]:
+    """``rerun --serve-web``: the web viewer and its gRPC data server, like ``--web-viewer``
+    but without trying to open a browser on this (possibly headless) machine."""
+    return [rerun_executable(), "--serve-web", "--web-viewer-port", str(port),
+            "--port", str(grpc_port), str(rrd)]
+
+
+def web_url(port: int, grpc_port: int) -> str:
+    from urllib.parse import quote
+
+    return (f"http://127.0.0.1:{port}/?url="
+            + quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe=""))
+
+
+def open_recording(rrd: Path, args) -> int:
+    if args.no_open:
+        return 0
+    if args.web:
+        grpc = args.grpc_port or free_port()
+        if grpc == args.port:
+            from ..cli import UserError
+
+            raise UserError(f"--grpc-port {grpc} must differ from --port")
+        print(f"serving the web viewer at {web_url(args.port, grpc)} (Ctrl-C to stop)",
+              flush=True)
+        try:
+            return subprocess.call(web_command(rrd, args.port, grpc))
+        except KeyboardInterrupt:
+            return 0
+    if has_display():
+        return subprocess.call([rerun_executable(), str(rrd)])
+    exe = rerun_executable()
+    print(f"no display (DISPLAY/WAYLAND_DISPLAY unset); open the recording with\n"
+          f"  {exe} {rrd}\n"
+          f"where there is one, or serve the web viewer at {web_url(9090, 9877)} with\n"
+          f"  {' '.join(web_command(rrd, 9090, 9877))}")
+    return 0

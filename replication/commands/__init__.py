@@ -1,1 +1,0 @@
-"""Subcommands of the ``replication`` CLI, one module each (see :mod:`replication.cli`)."""

@@ -1,0 +1,45 @@
+"""Every exception the package raises on purpose, at the bottom of the import graph.
+
+Any module may raise these without importing the CLI or a sibling. The CLI
+(:mod:`replication.cli`) turns each family into one line on stderr and an exit status:
+
+=========================  ======  ====================================================
+exception                  exit    meaning
+=========================  ======  ====================================================
+:class:`ConfigError`       2       an invalid configuration; names the offending field
+:class:`DatasetError`      2       a dataset file that cannot be read; names the file
+:class:`OutputExistsError` 2       an output exists and ``--force`` was not given
+:class:`UserError`         2       any other problem with the user's input
+:class:`RunFailed`         1       a computation could not finish (missing data, ...)
+=========================  ======  ====================================================
+"""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """A problem with the user's input; reported as one line, exit status 2."""
+
+
+class ConfigError(UserError, ValueError):
+    """An invalid configuration; the message is one line naming the offending field."""
+
+
+class DatasetError(UserError):
+    """A dataset file that cannot be read; the message is one line naming the file."""
+
+
+class OutputExistsError(UserError, FileExistsError):
+    """An output already exists and replacing it was not asked for."""
+
+
+class RunFailed(RuntimeError):
+    """A computation could not finish (missing data, a failing notebook); one line, exit 1."""
+
+
+class MissingDataError(RunFailed):
+    """A dataset a notebook or the report needs is not there; names the make target."""
+
+
+class PipelineError(RunFailed):
+    """A step of ``make figures`` failed; the message says which and where to look."""

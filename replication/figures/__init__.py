@@ -1,0 +1,23 @@
+"""Figures: one function per figure, each taking data and returning a matplotlib Figure (no
+training, no file reading); the notebooks load data, call one and :func:`save` it.
+
+| function                 | module          | shows |
+|--------------------------|-----------------|-------|
+| ``fig2_trajectory``      | :mod:`.paper`   | Fig. 2: greedy trajectory coloured by slot, eave walk inset |
+| ``fig2_paths``           | :mod:`.paper`   | Fig. 2 on several eave paths |
+| ``fig3_episode_rewards`` | :mod:`.paper`   | Fig. 3: mean episodic reward per 1000 episodes, per α |
+| ``fig4_secrecy_rate``    | :mod:`.paper`   | Fig. 4: average secrecy rate, training and greedy |
+| ``calibration_heatmap``  | :mod:`.paper`   | the ζ, η, q0 sweep (D3-D5) |
+| ``trajectories_figure``  | :mod:`.comparison` | optimal and learned flights on one eave path |
+| ``secrecy_maps``         | :mod:`.comparison` | R_sec over the plane, and its expectation |
+| ``comparison_bars``      | :mod:`.comparison` | the comparison table with intervals |
+"""
+
+from .common import save
+from .comparison import comparison_bars, secrecy_maps, trajectories_figure
+from .paper import (calibration_heatmap, fig2_paths, fig2_trajectory, fig3_episode_rewards,
+                    fig4_secrecy_rate)
+
+__all__ = ["calibration_heatmap", "comparison_bars", "fig2_paths", "fig2_trajectory",
+           "fig3_episode_rewards", "fig4_secrecy_rate", "save", "secrecy_maps",
+           "trajectories_figure"]

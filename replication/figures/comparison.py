@@ -1,0 +1,117 @@
+"""Figures of the baseline comparison (ours, beyond the paper). Each function takes data and
+returns a Figure; none trains, reads or writes files (save with :func:`replication.figures.save`).
+
+| function                | shows                                                              |
+|-------------------------|--------------------------------------------------------------------|
+| ``trajectories_figure`` | optimal (online, clairvoyant) and learned flights on one eave path |
+| ``secrecy_maps``        | R_sec (Eq. (7)) for a fixed eave point, and its expectation under  |
+|                         | the eave's stationary distribution (where hovering pays)           |
+| ``comparison_bars``     | the ``compare`` table: Eq. (8) rate with 95 % intervals            |
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from ..config import ScenarioConfig
+from ..model import optimum as B
+from ..model.mdp import Tables
+from .common import draw_plane
+from .paper import fig2_trajectory
+
+
+def trajectories_figure(tables: Tables, scenario: ScenarioConfig, eave_path: np.ndarray,
+                        trajectories: Mapping[str, np.ndarray], *, cols: int = 4,
+                        suptitle: str | None = None):
+    """Side-by-side flights on one eave path: ``trajectories`` maps a policy name to its UAV
+    point indices (N,), e.g. online optimum, clairvoyant optimum and the learned policy; each
+    panel is coloured by slot (as Fig. 2) with the eave walk ``eave_path`` (N,) in the inset and
+    its Eq. (8) average secrecy rate on that path in the title."""
+    eave_path = np.asarray(eave_path)
+    ex, ey = tables.eave.xy(eave_path)
+    k = len(trajectories)
+    cols = min(cols, k)
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.3 * cols + 1.0, 4.4 * rows), squeeze=False,
+                             layout="constrained")
+    for ax, (name, traj) in zip(axes.flat, trajectories.items()):
+        traj = np.asarray(traj)
+        sc = B.score(tables, traj[None], eave_path[None])
+        land = (f"lands t={int(sc.landing_slot[0])}" if sc.landed[0] else "does not land")
+        ux, uy = tables.uav.xy(traj)
+        fig2_trajectory(ux, uy, ex, ey, scenario, ax=ax,
+                        title=f"{name}\n{sc.avg_secrecy_rate[0]:.4f} bit/s/Hz, {land}")
+    for ax in list(axes.flat)[k:]:
+        ax.set_visible(False)
+    mappable = plt.cm.ScalarMappable(norm=plt.Normalize(1, tables.n_slots), cmap="viridis")
+    fig.colorbar(mappable, ax=axes.ravel().tolist(), label="time slot t", shrink=0.8)
+    if suptitle:
+        fig.suptitle(suptitle)
+    return fig
+
+
+def _map(ax, tables: Tables, scenario: ScenarioConfig, values: np.ndarray, title: str,
+         vmax: float | None = None):
+    c = tables.uav.coords
+    half = tables.uav.spacing / 2
+    grid = values.reshape(tables.uav.n, tables.uav.n).T  # rows: y, columns: x
+    im = ax.imshow(grid, origin="lower", extent=(c[0] - half, c[-1] + half, c[0] - half,
+                                                 c[-1] + half),
+                   cmap="magma", vmin=0.0, vmax=vmax, interpolation="nearest")
+    draw_plane(ax, scenario)
+    ax.set_title(title, fontsize=10)
+    return im
+
+
+def secrecy_maps(tables: Tables, scenario: ScenarioConfig, eave_point: int | None = None,
+                 dist: np.ndarray | None = None):
+    """Two maps of the plane: R_sec(u, e) of Eq. (7) for one eave point ``eave_point`` (default:
+    the eave start), and E_e[R_sec(u, e)] under ``dist`` (default: the stationary distribution
+    of the walk, :func:`replication.model.optimum.stationary_distribution`) with the fly-hover-fly
+    hover point (:func:`replication.model.optimum.hover_point`) marked."""
+    e = tables.eave_start if eave_point is None else int(eave_point)
+    exp = B.expected_secrecy(tables, dist)
+    fig, axes = plt.subplots(1, 2, figsize=(11.5, 5.0))
+    ex, ey = tables.eave.xy(e)
+    im0 = _map(axes[0], tables, scenario, tables.secrecy[:, e],
+               f"R_sec, eave at ({float(ex):g}, {float(ey):g}) m")
+    axes[0].plot(ex, ey, marker="X", ms=11, color="tab:cyan", mec="k", ls="none", label="eave",
+                 zorder=5)
+    axes[0].legend(loc="upper left", fontsize=7, framealpha=0.8)
+    fig.colorbar(im0, ax=axes[0], label="bit/s/Hz", shrink=0.85)
+    im1 = _map(axes[1], tables, scenario, exp,
+               "expected R_sec, eave stationary" if dist is None else "expected R_sec")
+    h = B.hover_point(tables, dist)
+    hx, hy = tables.uav.xy(h)
+    axes[1].plot(hx, hy, marker="P", ms=12, color="tab:green", mec="k", ls="none",
+                 label="hover point", zorder=5)
+    axes[1].legend(loc="upper left", fontsize=7, framealpha=0.8)
+    fig.colorbar(im1, ax=axes[1], label="bit/s/Hz", shrink=0.85)
+    fig.tight_layout()
+    return fig
+
+
+def comparison_bars(table: pd.DataFrame, title: str | None = None):
+    """Horizontal bars of ``avg_secrecy_rate`` with the ``ci_low``/``ci_high`` interval per
+    policy (a :func:`replication.study.comparison.compare` table); hatched bars did not always land."""
+    df = table.iloc[::-1]
+    y = np.arange(len(df))
+    fig, ax = plt.subplots(figsize=(7.5, 0.45 * len(df) + 1.4))
+    colors = ["tab:blue" if p.startswith("q_") else "tab:gray" for p in df["policy"]]
+    bars = ax.barh(y, df["avg_secrecy_rate"], color=colors, alpha=0.85)
+    err = np.vstack([df["avg_secrecy_rate"] - df["ci_low"], df["ci_high"] - df["avg_secrecy_rate"]])
+    ax.errorbar(df["avg_secrecy_rate"], y, xerr=err, fmt="none", ecolor="k", capsize=3, lw=1)
+    for bar, rate in zip(bars, df["landing_rate"]):
+        if rate < 1:
+            bar.set_hatch("//")
+    ax.set_yticks(y, [f"{p} (landed {r:.0%})" for p, r in zip(df["policy"], df["landing_rate"])],
+                  fontsize=8)
+    ax.set_xlabel("average secrecy rate, Eq. (8) [bit/s/Hz]")
+    ax.grid(True, axis="x", lw=0.3, alpha=0.5)
+    ax.set_title(title or "Learners vs baselines on common eave paths", fontsize=10)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,164 @@
+"""The paper's figures (and the calibration heatmap), one function each. Each takes data
+(arrays / DataFrames) and returns a Figure; none trains or reads files.
+
+| function                 | paper figure |
+|--------------------------|--------------|
+| ``fig2_trajectory``      | Fig. 2: greedy trajectory coloured by slot, eave path in an inset |
+| ``fig2_paths``           | Fig. 2 on several eave paths (one path is an anecdote) |
+| ``fig3_episode_rewards`` | Fig. 3: mean episodic reward per 1000 episodes vs episodes, per α |
+| ``fig4_secrecy_rate``    | Fig. 4: average secrecy rate per 1000 episodes, and of the greedy policy |
+| ``calibration_heatmap``  | (ours) the ζ, η, q0 sweep of D3-D5 |
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from ..study.metrics import bootstrap_band
+from .common import colored_path, draw_plane
+
+ALPHA_COLORS = {0.01: "tab:green", 0.1: "tab:orange", 0.3: "tab:blue"}
+
+
+def fig2_trajectory(uav_x, uav_y, eave_x, eave_y, scenario, *, title: str | None = None,
+                    ax=None):
+    """Fig. 2: one greedy flight (uav_x/uav_y (N,) metres) coloured by slot, with the eave's
+    walk (eave_x/eave_y (N,)) in a smaller inset axes on its own area."""
+    own = ax is None
+    fig, ax = (plt.subplots(figsize=(6.4, 5.6)) if own else (ax.figure, ax))
+    draw_plane(ax, scenario)
+    n = len(uav_x)
+    norm = plt.Normalize(1, n)
+    sc = colored_path(ax, uav_x, uav_y, norm=norm)
+    if own:
+        fig.colorbar(sc, ax=ax, label="time slot t", shrink=0.85)
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    e = (scenario.eave_points - 1) * scenario.eave_spacing_m / 2
+    ins = ax.inset_axes([0.68, 0.07, 0.29, 0.29])
+    jitter = np.linspace(-0.6, 0.6, n)  # separate revisits of the same point a little
+    colored_path(ins, np.asarray(eave_x) + jitter, np.asarray(eave_y) - jitter, cmap="plasma",
+                  lw=1.0, norm=norm)
+    ins.plot(0, 0, marker="^", color="k", ms=6)
+    ins.set_xlim(-e - 2, e + 2)
+    ins.set_ylim(-e - 2, e + 2)
+    ins.set_xticks([-e, 0, e])
+    ins.set_yticks([-e, 0, e])
+    ins.tick_params(labelsize=5, pad=1)
+    ins.set_title("eave walk", fontsize=7)
+    ins.set_aspect("equal")
+    ax.set_title(title or "Greedy UAV trajectory", fontsize=10)
+    return fig
+
+
+def fig2_paths(uav_x, uav_y, eave_x, eave_y, scenario, *, k: int = 6, landed=None,
+               landing_slot=None, suptitle: str | None = None):
+    """The greedy flight on the first ``k`` eave paths (arrays (P, N)), small multiples."""
+    k = min(k, len(uav_x))
+    cols = 3
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.0 * rows), squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= k:
+            ax.set_visible(False)
+            continue
+        t = f"path {i}"
+        if landed is not None:
+            t += f": landed at t={int(landing_slot[i])}" if landed[i] else ": did not land"
+        fig2_trajectory(uav_x[i], uav_y[i], eave_x[i], eave_y[i], scenario, title=t, ax=ax)
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    return fig
+
+
+def _band_plot(ax, curves: pd.DataFrame, value: str, x: str = "episode"):
+    """Mean over seeds with a 95 % bootstrap band, one line per α. ``curves`` has columns
+    alpha, seed, ``x`` and ``value``."""
+    for alpha, g in curves.groupby("alpha"):
+        m = g.pivot(index="seed", columns=x, values=value)
+        mean, lo, hi = bootstrap_band(m.to_numpy())
+        xs = m.columns.to_numpy()
+        c = ALPHA_COLORS.get(round(float(alpha), 6))
+        ax.plot(xs, mean, color=c, lw=1.3, label=f"α = {alpha:g} ({len(m)} seeds)")
+        ax.fill_between(xs, lo, hi, color=c, alpha=0.25, lw=0)
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(fontsize=8)
+
+
+def fig3_episode_rewards(curves: pd.DataFrame):
+    """Fig. 3: mean episodic reward per 1000-episode block vs training episodes, per α, with a
+    95 % bootstrap band over seeds. ``curves``: columns alpha, seed, episode (block end),
+    episode_return."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    _band_plot(ax, curves, "episode_return")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("mean episodic reward (per 1000 episodes)")
+    ax.set_title("Fig. 3: episodic reward vs training episodes", fontsize=10)
+    return fig
+
+
+def fig4_secrecy_rate(curves: pd.DataFrame, greedy: pd.DataFrame | None = None):
+    """Fig. 4: average secrecy rate (Eq. (8)) per 1000-episode block during training, and, if
+    given, of the greedy policy at each evaluation point (``greedy``: alpha, seed, episode,
+    avg_secrecy_rate, landing_rate averaged over the evaluation paths) with its landing rate —
+    a rate earned without landing violates (9b)."""
+    n = 1 if greedy is None else 3
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4.2), squeeze=False)
+    ax = axes[0, 0]
+    _band_plot(ax, curves, "avg_secrecy_rate")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("average secrecy rate [bit/s/Hz]")
+    ax.set_title("Fig. 4: training episodes (ξ-greedy), per 1000 episodes", fontsize=10)
+    if greedy is not None:
+        ax = axes[0, 1]
+        _band_plot(ax, greedy, "avg_secrecy_rate")
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel("average secrecy rate [bit/s/Hz]")
+        ax.set_title("greedy policy on the fixed evaluation paths", fontsize=10)
+        ax = axes[0, 2]
+        _band_plot(ax, greedy, "landing_rate")
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel("landing rate by slot N, (9b)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_title("greedy policy: fraction of paths that land", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def calibration_heatmap(agg: pd.DataFrame, chosen: dict | None = None,
+                        metrics=("behaviour", "greedy_landing_rate", "greedy_landing_slot",
+                                 "greedy_secrecy")):
+    """Heatmaps of the calibration sweep (D3-D5): one row per q0, one column per metric, axes
+    ζ (x) and η (y); the chosen setting is outlined."""
+    labels = {"behaviour": "Fig. 2 behaviour (fraction of paths)",
+              "greedy_landing_rate": "greedy landing rate",
+              "greedy_landing_slot": "mean landing slot",
+              "greedy_secrecy": "greedy avg secrecy [bit/s/Hz]"}
+    q0s = sorted(agg["q0"].unique())
+    fig, axes = plt.subplots(len(q0s), len(metrics), figsize=(4.0 * len(metrics), 3.3 * len(q0s)),
+                             squeeze=False)
+    for i, q0 in enumerate(q0s):
+        sub = agg[agg["q0"] == q0]
+        for j, m in enumerate(metrics):
+            ax = axes[i, j]
+            piv = sub.pivot(index="eta", columns="zeta", values=m).sort_index()
+            im = ax.imshow(piv.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(piv.shape[1]), [f"{v:g}" for v in piv.columns], fontsize=7,
+                          rotation=45)
+            ax.set_yticks(range(piv.shape[0]), [f"{v:g}" for v in piv.index], fontsize=7)
+            for (r, c), v in np.ndenumerate(piv.to_numpy()):
+                if np.isfinite(v):
+                    ax.text(c, r, f"{v:.2f}" if abs(v) < 10 else f"{v:.0f}", ha="center",
+                            va="center", fontsize=5.5, color="w")
+            if chosen is not None and chosen["q0"] == q0:
+                c = list(piv.columns).index(chosen["zeta"])
+                r = list(piv.index).index(chosen["eta"])
+                ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec="red", lw=2))
+            ax.set_xlabel("ζ")
+            ax.set_ylabel("η")
+            ax.set_title(f"{labels.get(m, m)}\nq0 = {q0:g}", fontsize=8)
+            fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    return fig

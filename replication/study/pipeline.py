@@ -1,0 +1,164 @@
+"""``make figures``: every experiment the report needs, computed once, then notebooks and report.
+
+Steps (each skipped when its output already exists for the same inputs):
+
+1. the calibration sweep (D3-D5) -> ``<data>/calibration/sweep.csv``;
+2. the training experiments (``fig2``, ``fig3_fig4``, ``extensions``) -> one MCAP dataset (+ .rrd)
+   per run under ``<data>/runs/<experiment>/``; the canonical seed logs every step, the other
+   seeds per-episode summaries and evaluations; a dataset whose stored config differs from the
+   experiment definition is recomputed (and says so);
+3. the policy comparison (baselines, exact optima, learners) -> ``<data>/compare/``;
+4. the notebooks, executed with nbclient into ``<out>/report/*.ipynb`` and ``*.html``; they
+   write the figures into ``<out>/figures/``;
+5. ``<out>/REPLICATION.md`` from :mod:`replication.study.report`.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pandas as pd
+
+import nbformat
+from nbclient import NotebookClient
+from nbclient.exceptions import CellExecutionError
+from nbconvert import HTMLExporter
+
+from . import calibration
+from .. import experiments
+from ..errors import DatasetError, PipelineError
+from ..storage.atomic import atomic_open, digest, is_current, mark_current
+from ..storage.reader import load_config
+from ..storage.writer import record_run
+from .parallel import default_jobs, pmap
+from .report import write_report
+from .runs import ROOT, run_path
+from .stored_comparison import build_comparison
+
+NOTEBOOKS = ("calibration", "fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate",
+             "comparison", "report")
+TRAINING = ("fig2", "fig3_fig4", "extensions")
+
+
+def log(msg: str) -> None:
+    print(f"[figures] {msg}", file=sys.stderr, flush=True)
+
+
+def ensure_calibration(data: Path, quick: bool, jobs: int | None) -> pd.DataFrame:
+    exp = experiments.load("calibration", quick=quick)
+    out = data / "calibration" / "sweep.csv"
+    key = digest([r.config.to_dict() for r in exp.runs])
+    if is_current(out, key):
+        log(f"calibration: {out} is up to date")
+        return pd.read_csv(out)
+    log(f"calibration: {len(exp.runs)} runs")
+    rows = calibration.run_sweep(exp, jobs=jobs)
+    with atomic_open(out, "w") as f:
+        rows.to_csv(f, index=False)
+    mark_current(out, key)
+    return rows
+
+
+def _record(args) -> dict:
+    spec, data = args
+    cfg = spec.config
+    return record_run(cfg, run_path(data, cfg).parent, log_steps="all" if spec.canonical
+                      else "none", force=True)
+
+
+def stale_runs(exp: experiments.Experiment, data: Path) -> list[experiments.RunSpec]:
+    """Runs whose dataset is missing, unreadable, or was made from a different config."""
+    todo = []
+    for spec in exp.runs:
+        p = run_path(data, spec.config)
+        if p.exists():
+            try:
+                if load_config(p) == spec.config:
+                    continue
+                log(f"{p}: stored config differs from the experiment definition; recomputing")
+            except DatasetError as exc:
+                log(f"{p}: unreadable ({exc}); recomputing")
+        todo.append(spec)
+    return todo
+
+
+def ensure_training(name: str, data: Path, quick: bool, jobs: int | None) -> None:
+    exp = experiments.load(name, quick=quick)
+    todo = stale_runs(exp, data)
+    if not todo:
+        log(f"{name}: all {len(exp.runs)} datasets up to date")
+        return
+    todo.sort(key=lambda s: not s.canonical)  # the long, fully logged runs first
+    log(f"{name}: training {len(todo)} of {len(exp.runs)} runs")
+    pmap(_record, [(s, data) for s in todo], jobs=jobs, desc=name,
+         weights=[s.config.learning.episodes * (3 if s.canonical else 1) for s in todo])
+
+
+def ensure_comparison(data: Path, quick: bool, jobs: int | None) -> None:
+    build_comparison(data, quick=quick, jobs=jobs)
+
+
+def _execute_notebook(name: str, report: Path) -> Path:
+    nb = nbformat.read(ROOT / "notebooks" / f"{name}.ipynb", as_version=4)
+    t0 = time.perf_counter()
+    client = NotebookClient(nb, timeout=600, kernel_name="python3",
+                            extra_arguments=["--IPKernelApp.log_level=ERROR"],
+                            resources={"metadata": {"path": str(ROOT / "notebooks")}})
+    try:
+        client.execute()
+    except CellExecutionError as exc:
+        failed = report / f"{name}.failed.ipynb"
+        nbformat.write(nb, failed)
+        raise PipelineError(f"notebook {name} failed: {exc.ename}: {exc.evalue} "
+                            f"(partly executed copy: {failed})") from None
+    with atomic_open(report / f"{name}.ipynb", "w") as f:
+        nbformat.write(nb, f)
+    html, _ = HTMLExporter().from_notebook_node(nb)
+    with atomic_open(report / f"{name}.html", "w") as f:
+        f.write(html)
+    log(f"notebook {name}: executed in {time.perf_counter() - t0:.1f} s")
+    return report / f"{name}.html"
+
+
+def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS,
+                      jobs: int | None = None) -> list[Path]:
+    """Run the notebooks in ``notebooks/`` with nbclient (``jobs`` kernels at a time); write
+    executed .ipynb and .html into ``<out>/report/``."""
+    report = out / "report"
+    report.mkdir(parents=True, exist_ok=True)
+    env = {"REPLICATION_DATA": str(data.resolve()), "REPLICATION_QUICK": "1" if quick else "0",
+           "REPLICATION_OUT": str(out.resolve())}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)  # the kernels inherit it
+    try:
+        with ThreadPoolExecutor(max_workers=jobs or default_jobs()) as ex:
+            return list(ex.map(lambda n: _execute_notebook(n, report), names))
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
+        notebooks: bool = True) -> None:
+    t0 = time.perf_counter()
+
+    def step(what, fn, *args):
+        t = time.perf_counter()
+        fn(*args)
+        log(f"{what}: {time.perf_counter() - t:.0f} s")
+
+    step("calibration", ensure_calibration, data, quick, jobs)
+    for name in TRAINING:
+        step(name, ensure_training, name, data, quick, jobs)
+    step("comparison", ensure_comparison, data, quick, jobs)
+    if notebooks:
+        step("notebooks", execute_notebooks, data, out, quick, NOTEBOOKS, jobs)
+    path = write_report(data, out, quick)
+    log(f"done in {time.perf_counter() - t0:.0f} s: {path}")

@@ -1,0 +1,93 @@
+"""The policy comparison of ``make figures``: stored learners against baselines and optima.
+
+The learners are the final Q-tables of the stored training runs (no retraining): the paper's
+learner for each α of ``fig3_fig4`` and the ``extensions`` variants, every seed. Baselines and
+exact optima come from :mod:`replication.model.optimum`; everything is scored on the same eave paths
+by :func:`replication.study.comparison.run_comparison`. Outputs under ``<data>/compare/``:
+
+* ``table.csv``: one row per policy (:data:`replication.study.comparison.TABLE_COLUMNS`);
+* ``example.npz``: eave path 0 and every policy's trajectory on it (first seed), for the figure.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .. import experiments
+from ..config import RunConfig
+from ..learning.learners import Learner
+from ..storage.atomic import atomic_open, digest, is_current, mark_current
+from ..storage.reader import load_config, load_qtable
+from .comparison import run_comparison
+from .runs import run_path
+
+N_PATHS = {False: 1000, True: 200}
+PATH_SEED = 12345  # root seed of the common eave paths, distinct from every training seed
+
+#: learner name -> (experiment, variant, alpha or None)
+GROUPS = {
+    "q_paper_alpha0.01": ("fig3_fig4", "", 0.01),
+    "q_paper_alpha0.1": ("fig3_fig4", "", 0.1),
+    "q_paper_alpha0.3": ("fig3_fig4", "", 0.3),
+    "q_time_aware": ("extensions", "time_aware", None),
+    "q_secrecy_w100": ("extensions", "secrecy_w100", None),
+    "q_time_aware_secrecy_w100": ("extensions", "time_aware_secrecy_w100", None),
+}
+DESCRIPTIONS = {
+    "straight_line": "shortest grid path at full speed, then hover at the landing point",
+    "fly_hover_fly": "fly to the best point under the eave's stationary law, hover, leave in time "
+                     "(BET, paper ref. [2])",
+    "open_loop_optimum": "best fixed trajectory for the expected secrecy rate (no eave feedback)",
+    "online_optimum": "backward induction over (t, UAV, eave): best policy seeing the eave now",
+    "clairvoyant_optimum": "best trajectory knowing the whole eave path (upper bound)",
+    "q_paper_alpha0.01": "paper's Q-learning, α = 0.01 (fig3_fig4 runs)",
+    "q_paper_alpha0.1": "paper's Q-learning, α = 0.1 (fig3_fig4 runs)",
+    "q_paper_alpha0.3": "paper's Q-learning, α = 0.3 (fig3_fig4 runs)",
+    "q_time_aware": "same, slot index added to the state (D10), α = 0.3",
+    "q_secrecy_w100": "same, R_sec weighted x100 in Eq. (17), α = 0.3",
+    "q_time_aware_secrecy_w100": "both changes, α = 0.3",
+}
+
+
+def learner_runs(data: Path, quick: bool) -> dict[str, list[Path]]:
+    out: dict[str, list[Path]] = {}
+    for label, (exp_name, variant, alpha) in GROUPS.items():
+        exp = experiments.load(exp_name, quick=quick)
+        out[label] = [run_path(data, s.config) for s in exp.runs
+                      if s.variant == variant and (alpha is None
+                                                   or np.isclose(s.config.learning.alpha, alpha))]
+    return out
+
+
+def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
+                     force: bool = False) -> Path:
+    """Compute (or reuse) ``<data>/compare/table.csv``; returns its path."""
+    out = Path(data) / "compare"
+    table_path = out / "table.csv"
+    runs = learner_runs(data, quick)
+    n_paths = N_PATHS[quick]
+    missing = [p for ps in runs.values() for p in ps if not p.exists()]
+    if missing:
+        raise FileNotFoundError(f"comparison needs {missing[0]} (run the training experiments)")
+    configs = {k: [load_config(p) for p in v] for k, v in runs.items()}
+    key = digest({"n_paths": n_paths, "seed": PATH_SEED,
+                  "runs": {k: [c.to_json() for c in v] for k, v in configs.items()}})
+    if not force and is_current(table_path, key):
+        return table_path
+    learners, q_tables = [], {}
+    for label, paths in runs.items():
+        learners.append(Learner(label, time_aware=configs[label][0].learning.time_aware))
+        q_tables[label] = [load_qtable(p) for p in paths]
+    cmp = run_comparison(RunConfig(), n_paths=n_paths, seed=PATH_SEED, learners=learners,
+                         q_tables=q_tables)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_open(table_path, "w") as f:
+        cmp.table.to_csv(f, index=False)
+    names = list(cmp.trajectories)
+    with atomic_open(out / "example.npz") as f:
+        np.savez(f, eave_path=cmp.paths[0], names=np.array(names),
+                 trajectories=np.stack([cmp.trajectories[n][0, 0] for n in names]))
+    mark_current(table_path, key)
+    return table_path
