@@ -1,20 +1,24 @@
-# Two commands for a researcher: `make figures` and `make test`. Each builds .venv on first use.
+# Two commands for a researcher: `make figures` and `make test`. Each builds .venv on first use,
+# from the pinned, hashed requirements.lock (refresh it with `make lock`).
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup test figures bench clean-data help
+.PHONY: setup test test-fast figures bench lock clean-data help
 help:
-	@echo "make figures  - run the paper's experiments (full scale; QUICK=1 for a small run), execute the notebooks, write paper/"
-	@echo "make test     - run the test suite"
-	@echo "make bench    - run the benchmarks under benchmarks/"
-	@echo "make setup    - only build the virtual environment"
+	@echo "make figures    - run the paper's experiments (full scale; QUICK=1 for a small run), execute the notebooks, write paper/"
+	@echo "make test       - run the test suite"
+	@echo "make test-fast  - the suite without the slow end-to-end tests (inner loop)"
+	@echo "make bench      - run the benchmarks under benchmarks/"
+	@echo "make setup      - only build the virtual environment (from requirements.lock)"
+	@echo "make lock       - re-resolve requirements.lock from pyproject.toml (newest allowed versions)"
+	@echo "make clean-data - delete generated datasets under data/ (keeps data/sample/)"
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --require-hashes --no-deps -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -22,9 +26,21 @@ setup: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
 figures: $(STAMP)
 	$(BIN)/replication figures $(if $(QUICK),--quick)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_training.py
 	$(BIN)/python benchmarks/bench_logging.py
+
+lock: $(STAMP)
+	$(BIN)/python -m pip install --quiet uv
+	$(BIN)/uv pip compile pyproject.toml --extra test --extra gym --generate-hashes \
+	    --python-version 3.11 --python-platform x86_64-manylinux_2_28 --no-header --quiet \
+	    -o requirements.lock
+
+clean-data:
+	find data -mindepth 1 -maxdepth 1 ! -name sample ! -name README.md -exec rm -rf {} +

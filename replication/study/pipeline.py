@@ -66,8 +66,10 @@ def ensure_calibration(data: Path, quick: bool, jobs: int | None) -> pd.DataFram
 def _record(args) -> dict:
     spec, data = args
     cfg = spec.config
+    # Footprint: only the canonical run of an experiment stores every step and a .rrd; every
+    # other episode is replayed exactly on demand (``replication view`` builds the recording).
     return record_run(cfg, run_path(data, cfg).parent, log_steps="all" if spec.canonical
-                      else "none", force=True)
+                      else "none", force=True, rrd=spec.canonical)
 
 
 def stale_runs(exp: experiments.Experiment, data: Path) -> list[experiments.RunSpec]:
@@ -162,3 +164,23 @@ def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
         step("notebooks", execute_notebooks, data, out, quick, NOTEBOOKS, jobs)
     path = write_report(data, out, quick)
     log(f"done in {time.perf_counter() - t0:.0f} s: {path}")
+    log(footprint(data))
+
+
+def footprint(data: Path) -> str:
+    """One line: bytes under ``data`` by kind (canonical / other MCAP, .rrd, the rest)."""
+    kinds = {"MCAP, steps logged": 0, "MCAP, summaries": 0, ".rrd": 0, "other": 0}
+    for p in Path(data).rglob("*"):
+        if not p.is_file() or p.is_symlink():
+            continue
+        size = p.stat().st_size
+        if p.suffix == ".rrd":
+            kinds[".rrd"] += size
+        elif p.suffix == ".mcap":
+            kinds["MCAP, steps logged" if p.with_suffix(".rrd").exists() else
+                  "MCAP, summaries"] += size
+        else:
+            kinds["other"] += size
+    total = sum(kinds.values())
+    parts = ", ".join(f"{k} {v / 1e9:.2f} GB" for k, v in kinds.items())
+    return f"footprint of {data}: {total / 1e9:.2f} GB ({parts})"
