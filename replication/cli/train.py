@@ -14,6 +14,7 @@ from pathlib import Path
 from .. import config as C
 from ..config import RunConfig, load_config
 from ..errors import UserError
+from ..storage.checkpoint import CHECKPOINT_NAME
 from ..storage.format import parse_log_steps
 
 #: flag -> (section, field, type)
@@ -94,7 +95,7 @@ def run(args) -> int:
                             progress=not args.no_progress and sys.stderr.isatty(),
                             rrd_every=args.rrd_every, rrd=not args.no_rrd)
     except KeyboardInterrupt:
-        if (partial_dir(cfg, out) / "checkpoint.pkl").exists():
+        if (partial_dir(cfg, out) / CHECKPOINT_NAME).exists():
             sys.stderr.write("replication: the last checkpoint is kept; add --resume to the same "
                              "command to continue\n")
         raise

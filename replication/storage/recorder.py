@@ -4,7 +4,6 @@ evaluations, Q snapshots, checkpoints). File layout: :mod:`.writer`."""
 
 from __future__ import annotations
 
-import pickle
 import time
 from pathlib import Path
 
@@ -12,13 +11,14 @@ import numpy as np
 import pandas as pd
 
 from . import schema, wire
-from .bulk import add_records, new_writer, writer_state
 from .checkpoint import TrackedFile, save_checkpoint
-from .format import (COMPRESS_Q_BYTES, LIBRARY, NS_PER_EPISODE, PROFILE, QTABLE_FINAL,
+from .format import (CHUNK_BYTES, COMPRESS_Q_BYTES, LIBRARY, NS_PER_EPISODE, PROFILE, QTABLE_FINAL,
                      SEGMENT_EPISODES, SNAPSHOT_EPISODES, SUMMARY_BLOCK, TOPIC_EPISODE,
                      TOPIC_EVALUATION, TOPIC_SUMMARY, parse_log_steps, snapshot_name)
+from .mcap_writer import McapWriter
 from .metadata import metre_tables, qtable_bytes, run_metadata
 from ..config import RunConfig
+from ..errors import DatasetError
 from ..learning.train import SUMMARY_FIELDS, EpisodeChunk, Rollouts, TrainState, q_shape
 from ..model.mdp import Tables
 
@@ -49,18 +49,16 @@ class Recorder:
     """Receives train() callbacks and writes the MCAP; owns the segment/checkpoint logic.
 
     Every write happens in the training thread, in call order, so the bytes depend only on the
-    config and seed. ``bulk=False`` writes each message through ``Writer.add_message`` (slow;
-    for the equivalence test of :func:`.bulk.add_records`).
+    config and seed.
     """
 
     def __init__(self, cfg: RunConfig, tables: Tables, log_steps: str, stream: TrackedFile,
-                 part: Path, bulk: bool = True):
-        self.bulk = bulk
+                 part: Path):
         self.cfg, self.tables, self.log_steps = cfg, tables, log_steps
         self.keep_every = parse_log_steps(log_steps)
         self.luts = metre_tables(cfg, tables)
         self.stream, self.part = stream, part
-        self.writer = new_writer(stream)
+        self.writer = McapWriter(stream, chunk_size=CHUNK_BYTES, compression="zstd")
         self.n_slots = tables.n_slots
         self.total = cfg.learning.episodes
         self.every = cfg.experiment.eval_every
@@ -97,16 +95,22 @@ class Recorder:
                                            self.snap_every))
 
     def restore(self, ck: dict) -> TrainState:
-        vars(self.writer).update(pickle.loads(ck["writer"]))
-        self.channels = ck["channels"]
+        """Continue from a checkpoint validated by :func:`.checkpoint.load_checkpoint`."""
+        info = ck["info"]
+        try:
+            self.writer = McapWriter.restore(self.stream, ck["writer"], chunk_size=CHUNK_BYTES,
+                                             compression="zstd")
+        except ValueError as exc:
+            raise DatasetError(f"{self.part}: checkpoint: {exc}; use --force to start "
+                               "over") from None
+        self.channels = dict(info["channels"])
         self.summaries = {k: [v] for k, v in ck["summaries"].items()}
-        self.eval_seq = ck["eval_seq"]
-        self.seg_start = ck["episode"]
-        rs = ck["rng"]
-        bg = getattr(np.random, rs["bit_generator"])()
-        bg.state = rs
-        return TrainState(q=ck["q"], rng=np.random.Generator(bg), episode=ck["episode"],
-                          xi=ck["xi"])
+        self.eval_seq = info["eval_seq"]
+        self.seg_start = info["episode"]
+        bg = np.random.PCG64()
+        bg.state = info["rng"]
+        return TrainState(q=np.array(ck["q"]), rng=np.random.Generator(bg),
+                          episode=info["episode"], xi=info["xi"])
 
     # ------------------------------------------------------------ train() callbacks
     def _encode(self, key1, key2, key2_double, flights, landed, landing_slot, steps,
@@ -152,7 +156,7 @@ class Recorder:
         times = episodes * NS_PER_EPISODE
         blob, off = self._encode(episodes, chunk.xi, True, chunk, chunk.landed,
                                  chunk.landing_slot, chunk.steps, with_steps, ch, episodes, times)
-        self._timed(add_records, self.writer, ch, blob, off, times, self.bulk)
+        self._timed(self.writer.add_records, ch, blob, off, times)
         for k, v in zip(SUMMARY_FIELDS, (episodes, chunk.xi, chunk.episode_return,
                                          chunk.avg_secrecy_rate, chunk.landed,
                                          chunk.landing_slot, chunk.steps)):
@@ -230,8 +234,7 @@ class Recorder:
         if evals:
             ch = self.channels[TOPIC_EVALUATION]
             for episode, blob, off in evals:
-                add_records(w, ch, blob, off, np.full(len(off) - 1, episode * NS_PER_EPISODE),
-                            self.bulk)
+                w.add_records(ch, blob, off, np.full(len(off) - 1, episode * NS_PER_EPISODE))
             w.flush()
         if self.snap_every and end % self.snap_every == 0 and end < self.total:
             suffix, media, data = qtable_bytes(state.q)
@@ -239,9 +242,9 @@ class Recorder:
         if end < self.total:
             self.stream.sync()
             save_checkpoint(self.part, {
-                "config": self.cfg.to_json(), "log_steps": self.log_steps, **snap,
-                "q": state.q, "offset": self.stream.pos, "crc": self.stream.crc,
-                "writer": writer_state(w), "channels": self.channels, "summaries": s})
+                "config": self.cfg.to_dict(), "log_steps": self.log_steps, **snap,
+                "offset": self.stream.pos, "crc": self.stream.crc, "channels": self.channels},
+                state.q, s, w.state())
         self.write_s += time.perf_counter() - t0
 
     def finish(self, q: np.ndarray, metrics: dict, steps: int) -> None:

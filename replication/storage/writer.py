@@ -41,8 +41,9 @@ evaluations never decompress step arrays), a Q snapshot if due, and finally a ch
 
 The MCAP is written to ``<out_dir>/.<run>.partial/<run>.mcap`` and renamed to the final path only
 when complete, so an interrupted run (Ctrl-C, SIGKILL) never leaves a file there. The checkpoint
-(``.<run>.partial/checkpoint.pkl``, written atomically after an fsync of the MCAP) holds the
-training state (:class:`~replication.train.TrainState`: Q, generator state, episode, ξ), the
+(``.<run>.partial/checkpoint.json`` + ``.npz``, :mod:`.checkpoint`, written atomically after an
+fsync of the MCAP) holds the training state (:class:`~replication.learning.train.TrainState`:
+Q, generator state, episode, ξ), the
 summaries so far, the byte length and CRC-32 of the MCAP written so far and the MCAP writer's
 bookkeeping. ``resume=True`` checks the prefix against the CRC, cuts the file back to it and
 continues. The writer is deterministic in its calls, so the finished file is byte-identical to
@@ -51,16 +52,13 @@ metadata aside, which ``REPLICATION_GIT_COMMIT`` can pin).
 
 Speed
 -----
-The numba encoder (:mod:`replication.wire`) turns each training chunk into complete MCAP Message
-records in one buffer; :func:`.bulk.add_records` appends them to the ``mcap`` writer a chunk at a
-time with the writer's own bookkeeping (byte-identical to one ``Writer.add_message`` per
-message).
+The numba encoder (:mod:`.wire`) turns each training chunk into complete MCAP Message records in
+one buffer; :meth:`.mcap_writer.McapWriter.add_records` appends them a chunk at a time.
 ``benchmarks/bench_logging.py`` measures a paper-scale run.
 
-The checkpoint and the bulk path (:mod:`.bulk`) use private attributes of
-``mcap.writer.Writer`` (mcap 1.6); a checkpoint records the mcap version and is refused by
-another one, and :func:`.bulk.add_records` falls back to ``add_message`` if the attributes are
-missing.
+The MCAP bytes come from the project's own writer (:mod:`.mcap_writer`, byte-identical to
+``mcap.writer.Writer`` of mcap 1.6, as a test checks), whose bookkeeping is plain JSON and
+arrays: a checkpoint (:mod:`.checkpoint`) holds no pickle.
 
 Modules: :mod:`.recorder` (the callbacks and segments), :mod:`.checkpoint` (resume),
 :mod:`.metadata` (the ``run`` record), :mod:`.format` (names and constants).
@@ -68,21 +66,25 @@ Modules: :mod:`.recorder` (the callbacks and segments), :mod:`.checkpoint` (resu
 
 from __future__ import annotations
 
+import errno
+import json
 import os
 import shutil
 import time
 from pathlib import Path
 
+from . import reader
 from ..config import RunConfig
-from ..errors import OutputExistsError
-from ..learning.train import final_metrics, train
+from ..errors import OutputExistsError, UserError
+from ..learning.train import final_metrics, q_shape, train
 from ..model.mdp import build_tables
 from .atomic import check_writable
-from .checkpoint import TrackedFile, load_checkpoint, open_partial_prefix
+from .checkpoint import CHECKPOINT_NAME, TrackedFile, load_checkpoint, open_partial_prefix
 from .format import parse_log_steps
 from .metadata import metre_tables
-from .recorder import Recorder
+from .recorder import Recorder, segment_episodes
 from .recording import write_run_recording
+from .runlock import RunLock
 
 
 def mcap_path(cfg: RunConfig, out_dir: str | Path) -> Path:
@@ -93,37 +95,99 @@ def partial_dir(cfg: RunConfig, out_dir: str | Path) -> Path:
     return Path(out_dir) / f".{cfg.experiment.run}.partial"
 
 
+def lock_path(cfg: RunConfig, out_dir: str | Path) -> Path:
+    return Path(out_dir) / f".{cfg.experiment.run}.lock"
+
+
+def _check_output_folder(out_dir: Path, final: Path, part: Path) -> None:
+    """Refuse, before any training, outputs that cannot be written: a folder that is a file or
+    cannot be created or written, a final path that is a folder, a name too long."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputExistsError(f"{out_dir} exists and is not a folder")
+    for p in (final, final.with_suffix(".rrd")):
+        if p.is_dir():
+            raise OutputExistsError(f"{p} is a folder; remove it or choose another --out")
+    if part.is_symlink():
+        raise OutputExistsError(f"{part} is a symbolic link, not a partial run folder; "
+                                "remove it")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    probe = out_dir / f".{final.stem}.probe-{os.getpid()}"
+    with open(probe, "wb") as f:  # read-only folder or filesystem, /proc, name too long
+        f.write(b"x")
+    probe.unlink()
+
+
+def _recording(final: Path, rrd_path: Path, rrd_every: int | None) -> None:
+    if rrd_every is None:
+        write_run_recording(final, rrd_path)
+    else:
+        write_run_recording(final, rrd_path, every=rrd_every)
+
+
 def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
                force: bool = False, resume: bool = False, progress: bool = False,
-               rrd_every: int | None = None, rrd: bool = True, _bulk: bool = True) -> dict:
+               rrd_every: int | None = None, rrd: bool = True) -> dict:
     """Train one run and write its MCAP dataset ``<out_dir>/<run>.mcap`` (and, with ``rrd``,
     its default Rerun recording ``<run>.rrd``, :mod:`.recording`).
 
     ``force`` replaces existing outputs and discards a leftover interrupted run; ``resume``
-    continues an interrupted run from its last checkpoint (from scratch if there is none).
+    continues an interrupted run from its last checkpoint (from scratch if there is none), or,
+    when only the recording is missing, writes just the recording. The two exclude each other.
+    The run holds :class:`.runlock.RunLock` throughout. A full disk keeps the last checkpoint.
     Returns :func:`replication.learning.train.final_metrics` plus ``steps``, ``wall_s``,
     ``kernel_s``, ``encode_s`` / ``write_s`` (time encoding messages / in MCAP writes), ``path``
-    and ``rrd`` (path or None). ``_bulk=False`` writes every message through
-    ``Writer.add_message`` (slow; for the equivalence test of :func:`.bulk.add_records`). With ``force``, a stale ``<run>.rrd`` of the replaced run is removed when no
-    new one is written.
+    and ``rrd`` (path or None). With ``force``, a stale ``<run>.rrd`` of the replaced run is
+    removed when no new one is written.
     """
+    if force and resume:
+        raise UserError("--force and --resume exclude each other (--force discards an "
+                        "interrupted run, --resume continues it)")
     t0 = time.perf_counter()
     parse_log_steps(log_steps)
     tables = build_tables(cfg)
     metre_tables(cfg, tables)
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputExistsError(f"{out_dir} exists and is not a folder")
     final = mcap_path(cfg, out_dir)
-    check_writable(final, force)
-    rrd_path = final.with_suffix(".rrd") if rrd else None
-    if rrd_path is not None:
-        check_writable(rrd_path, force)
     part = partial_dir(cfg, out_dir)
+    rrd_path = final.with_suffix(".rrd") if rrd else None
+    _check_output_folder(out_dir, final, part)
+    with RunLock(lock_path(cfg, out_dir)):
+        if resume and rrd_path is not None and final.exists() and not rrd_path.exists() \
+                and not part.exists():
+            return _finish_recording(cfg, final, rrd_path, rrd_every, t0)
+        check_writable(final, force)
+        if rrd_path is not None:
+            check_writable(rrd_path, force)
+        out = _train_and_write(cfg, tables, log_steps, final, part, force, resume, progress)
+        stale = final.with_suffix(".rrd")
+        if force and rrd_path is None and stale.exists():
+            stale.unlink()
+        if rrd_path is not None:
+            _recording(final, rrd_path, rrd_every)
+            out["rrd"] = str(rrd_path)
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _finish_recording(cfg, final: Path, rrd_path: Path, rrd_every, t0) -> dict:
+    """``--resume`` after an interruption while the recording was written: write it only."""
+    stored = reader.load_config(final)
+    if stored != cfg:
+        raise OutputExistsError(f"{final} already exists with another config (use --force to "
+                                "replace it)")
+    _recording(final, rrd_path, rrd_every)
+    result = reader.run_info(final).get("result", {})
+    return {**result, "kernel_s": 0.0, "encode_s": 0.0, "write_s": 0.0, "path": str(final),
+            "rrd": str(rrd_path), "wall_s": time.perf_counter() - t0}
+
+
+def _train_and_write(cfg, tables, log_steps, final: Path, part: Path, force: bool,
+                     resume: bool, progress: bool) -> dict:
+    seg = segment_episodes(cfg, tables)
     ck = None
     if part.exists():
         if resume:
-            ck = load_checkpoint(part, cfg, log_steps)
+            ck = load_checkpoint(part, cfg, log_steps, q_shape(cfg, tables), seg)
         elif not force:
             raise OutputExistsError(f"{part} holds an interrupted run (use --resume to continue "
                                     "it or --force to start over)")
@@ -135,9 +199,10 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         f = open(part_mcap, "wb")
         stream = TrackedFile(f)
     else:
-        f = open_partial_prefix(part_mcap, ck["offset"], ck["crc"])
-        stream = TrackedFile(f, ck["offset"], ck["crc"])
-    rec = Recorder(cfg, tables, log_steps, stream, part, _bulk)
+        info = ck["info"]
+        f = open_partial_prefix(part_mcap, info["offset"], info["crc"])
+        stream = TrackedFile(f, info["offset"], info["crc"])
+    rec = Recorder(cfg, tables, log_steps, stream, part)
     try:
         if ck is None:
             rec.start()
@@ -151,20 +216,37 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         metrics = final_metrics(summary)
         steps = int(summary["steps"].sum())
         rec.finish(result.q, metrics, steps)
+    except OSError as exc:
+        f.close()
+        if exc.errno == errno.ENOSPC:
+            raise DiskFull(_free_after_disk_full(part, part_mcap)) from None
+        raise
     finally:
         f.close()
     os.replace(part_mcap, final)
     shutil.rmtree(part, ignore_errors=True)
-    stale = final.with_suffix(".rrd")
-    if force and rrd_path is None and stale.exists():
-        stale.unlink()
-    out = {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
-           "write_s": rec.write_s, "path": str(final), "rrd": None}
-    if rrd_path is not None:
-        if rrd_every is None:
-            write_run_recording(final, rrd_path)
-        else:
-            write_run_recording(final, rrd_path, every=rrd_every)
-        out["rrd"] = str(rrd_path)
-    out["wall_s"] = time.perf_counter() - t0
-    return out
+    return {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
+            "write_s": rec.write_s, "path": str(final), "rrd": None}
+
+
+class DiskFull(UserError):
+    """The disk filled up during a run; the message says what was kept."""
+
+
+def _free_after_disk_full(part: Path, part_mcap: Path) -> str:
+    """Cut the partial MCAP back to the last checkpoint (freeing what came after it) and say
+    so; without a checkpoint, remove the partial run."""
+    ck = part / CHECKPOINT_NAME
+    try:
+        offset = json.loads(ck.read_text())["offset"] if ck.exists() else None
+    except (OSError, ValueError, KeyError, TypeError):
+        offset = None
+    for tmp in part.glob(".*.tmp-*"):
+        tmp.unlink(missing_ok=True)
+    if isinstance(offset, int) and part_mcap.exists():
+        os.truncate(part_mcap, offset)
+        return (f"no space left on the device while writing {part_mcap}; the last checkpoint "
+                "is kept: free some space and add --resume to the same command")
+    shutil.rmtree(part, ignore_errors=True)
+    return (f"no space left on the device while writing {part_mcap} (before the first "
+            "checkpoint; nothing was kept)")
