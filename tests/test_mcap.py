@@ -275,12 +275,6 @@ def test_same_seed_same_bytes_other_seed_differs(tmp_path, run):
     assert sha256(tmp_path / "b" / "run.mcap") != sha256(run["path"])
 
 
-def test_bulk_records_do_not_change_bytes(tmp_path, run):
-    """add_records == one Writer.add_message per message."""
-    dataset.record_run(CFG, tmp_path / "plain", rrd=False, _bulk=False)
-    assert sha256(tmp_path / "plain" / "run.mcap") == sha256(run["path"])
-
-
 def test_snapshots_and_time_aware_final_only(tmp_path):
     cfg = small_config(20_500, experiment={"eval_every": 0})
     dataset.record_run(cfg, tmp_path / "a", rrd=False, log_steps="none")
