@@ -168,11 +168,14 @@ def test_log_steps_modes(tmp_path, spec, kept):
     if kept:
         ref = reference_run(cfg)["steps"]
         np.testing.assert_array_equal(data.load_steps(p, kept)["uav_y"], ref["uav_y"][kept])
-    with pytest.raises(DatasetError, match="without step arrays"):
-        data.load_steps(p, [1])
+    # an episode stored without its arrays is replayed (tests/test_replay.py checks the values)
+    assert data.load_steps(p, [1])["uav_x"].shape == (1, 40)
+    # format 2: an /episode message only for an episode with step arrays
+    assert data.run_info(p)["message_counts"].get("/episode", 0) == len(kept)
     # evaluations keep their step arrays whatever log_steps says
     assert data.load_evaluation_steps(p, 1000)["uav_x"].shape == (5, 40)
     assert data.run_info(p)["log_steps"] == spec
+    assert data.run_info(p)["eval_steps"] == "all"
 
 
 # ----------------------------------------------------------------------------- bad files
@@ -282,7 +285,7 @@ def test_cli_exit_2_on_garbage_checkpoint(tmp_path):
     cfg = small_config(300)
     part = dataset.partial_dir(cfg, tmp_path)
     part.mkdir(parents=True)
-    (part / "checkpoint.pkl").write_bytes(b"\x00garbage\xff" * 10)
+    (part / "checkpoint.json").write_bytes(b"\x00garbage\xff" * 10)  # checkpoints are JSON now
     toml = tmp_path / "small.toml"
     import tomli_w
 
@@ -292,7 +295,7 @@ def test_cli_exit_2_on_garbage_checkpoint(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.splitlines()
-    assert len(lines) == 1 and "checkpoint.pkl" in lines[0] and "corrupt" in lines[0], lines
+    assert len(lines) == 1 and "checkpoint.json" in lines[0] and "corrupt" in lines[0], lines
     assert not (tmp_path / "run.mcap").exists()
 
 

@@ -32,14 +32,14 @@ from ..learning.train import SUMMARY_FIELDS
 from .atomic import atomic_open
 from .format import TOPIC_EPISODE, TOPIC_EVALUATION, TOPIC_SUMMARY
 
-CHECKPOINT_FORMAT = "replication-checkpoint/2"
+CHECKPOINT_FORMAT = "replication-checkpoint/3"
 CHECKPOINT_NAME = "checkpoint.json"
 MAX_JSON_BYTES = 64 << 20
 #: Test hook: when this environment variable names a file, the writer creates it after each
 #: checkpoint and waits while it exists, so a test can interrupt a run at a known state.
 HOLD_ENV = "REPLICATION_TEST_HOLD_AFTER_CHECKPOINT"
 
-_KEYS = {"format", "config", "log_steps", "episode", "xi", "eval_seq", "rng", "offset", "crc",
+_KEYS = {"format", "config", "log_steps", "eval_steps", "episode", "xi", "eval_seq", "rng", "offset", "crc",
          "channels", "writer", "zstandard", "arrays", "arrays_sha256"}
 _SUMMARY_DTYPES = {"episode": "i", "xi": "f", "episode_return": "f", "avg_secrecy_rate": "f",
                    "landed": "b", "landing_slot": "i", "steps": "i"}
@@ -71,7 +71,7 @@ def save_checkpoint(part: Path, info: dict, q: np.ndarray, summaries: dict[str, 
                     writer_state: dict) -> None:
     """Write a checkpoint into the partial folder ``part`` (see the module docstring).
 
-    ``info`` holds the JSON fields (config, log_steps, episode, xi, eval_seq, rng, offset, crc,
+    ``info`` holds the JSON fields (config, log_steps, eval_steps, episode, xi, eval_seq, rng, offset, crc,
     channels); ``writer_state`` is :meth:`.mcap_writer.McapWriter.state`."""
     arrays = {"q": np.ascontiguousarray(q)}
     arrays.update({f"summary.{k}": np.ascontiguousarray(v) for k, v in summaries.items()})
@@ -112,7 +112,7 @@ def _no_duplicates(pairs):
 
 
 def load_checkpoint(part: Path, cfg: RunConfig, log_steps: str, q_shape: tuple,
-                    segment: int) -> dict | None:
+                    segment: int, eval_steps: str = "all") -> dict | None:
     """The checkpoint in ``part`` as ``{"info": dict, "q": array, "summaries": {..},
     "writer": state}``, None if there is none; a DatasetError for anything that is not exactly
     a checkpoint of this run."""
@@ -145,6 +145,9 @@ def load_checkpoint(part: Path, cfg: RunConfig, log_steps: str, q_shape: tuple,
                   f"({', '.join(diff) or 'unknown field'})")
     if doc["log_steps"] != log_steps:
         raise bad(f"checkpoint was written with log_steps={doc['log_steps']!r}, not {log_steps}")
+    if doc["eval_steps"] != eval_steps:
+        raise bad(f"checkpoint was written with eval_steps={doc['eval_steps']!r}, not "
+                  f"{eval_steps}")
     if doc["zstandard"] != zstandard.__version__:
         raise bad(f"checkpoint was written with zstandard {doc['zstandard']!r}, this is "
                   f"{zstandard.__version__} (the bytes would differ)")

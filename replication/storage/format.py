@@ -11,7 +11,11 @@ from .. import __version__
 from ..errors import ConfigError
 
 FORMAT = "replication-run"
-FORMAT_VERSION = "1"
+#: Version 2: no /episode message for an episode without step arrays (its summary is in
+#: /episode_summary), and ``eval_steps`` = none stores evaluations without step arrays.
+#: Version 1 files (an /episode message for every episode) are read as well.
+FORMAT_VERSION = "2"
+READABLE_VERSIONS = ("1", "2")
 PROFILE = "replication"
 LIBRARY = f"replication-{__version__}"
 
@@ -57,6 +61,14 @@ def parse_log_steps(spec: str) -> int:
         if digits.isdigit() and int(digits) >= 1:
             return int(digits)
     raise ConfigError(f"log_steps: expected all, none or every:K with K >= 1, got {spec!r}")
+
+
+def parse_eval_steps(spec: str) -> bool:
+    """Whether evaluations keep their step arrays: ``eval_steps`` = ``all`` (True) or ``none``
+    (False; they are replayed exactly on demand, :mod:`.replay`)."""
+    if spec in ("all", "none"):
+        return spec == "all"
+    raise ConfigError(f"eval_steps: expected all or none, got {spec!r}")
 
 
 def logged_episodes(total: int, log_steps: str) -> np.ndarray:

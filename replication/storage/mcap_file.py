@@ -23,7 +23,7 @@ from mcap.stream_reader import StreamReader
 
 from . import wire
 from ..errors import DatasetError
-from .format import FORMAT, MCAP_MAGIC
+from .format import FORMAT, MCAP_MAGIC, READABLE_VERSIONS
 
 _FOOTER_LEN = 1 + 8 + 8 + 8 + 4
 
@@ -58,6 +58,11 @@ class RunFile:
             self.meta = self.metadata("run")
             if self.meta is None or self.meta.get("format") != FORMAT:
                 raise self.error("not a replication run dataset (no 'run' metadata record)")
+            version = self.meta.get("format_version", "1")
+            if version not in READABLE_VERSIONS:
+                raise self.error(f"format version {version!r} is not readable by this version "
+                                 f"of replication (it reads {', '.join(READABLE_VERSIONS)}); "
+                                 "update the package")
             try:
                 self.n_slots = int(self.meta["n_slots"])
             except (KeyError, ValueError):

@@ -58,7 +58,8 @@ def git_commit() -> str:
         return "unknown"
 
 
-def run_metadata(cfg: RunConfig, log_steps: str, segment: int, snapshot: int) -> dict[str, str]:
+def run_metadata(cfg: RunConfig, log_steps: str, segment: int, snapshot: int,
+                 eval_steps: str = "all") -> dict[str, str]:
     """The ``run`` metadata record (strings only; no wall clock). ``segment`` and ``snapshot``
     are the writer's checkpoint and Q-snapshot cadences."""
     return {
@@ -71,6 +72,7 @@ def run_metadata(cfg: RunConfig, log_steps: str, segment: int, snapshot: int) ->
         "n_slots": str(cfg.scenario.n_slots),
         "episodes": str(cfg.learning.episodes),
         "log_steps": log_steps,
+        "eval_steps": eval_steps,
         "segment_episodes": str(segment),
         "snapshot_every": str(snapshot),
         "replication_version": __version__,

@@ -22,13 +22,15 @@ import zlib
 from pathlib import Path
 from typing import Iterable, Sequence
 
+import numba
 import numpy as np
 import pandas as pd
 import zstandard
 
-from . import schema
+from . import replay, schema
+from .. import __version__
 from ..config import RunConfig
-from ..errors import ConfigError
+from ..errors import ConfigError, DatasetError
 from .format import (EVALUATION_COLUMNS, NS_PER_EPISODE, QTABLE_FINAL, STEP_ARRAYS,
                      SUMMARY_COLUMNS, TOPIC_EPISODE, TOPIC_EVALUATION, TOPIC_SUMMARY,
                      parse_log_steps)
@@ -82,18 +84,50 @@ def load_episodes(path: str | Path, fields: Sequence[str] | None = None,
     return df.reset_index(drop=True)
 
 
-def load_steps(path: str | Path, episodes: slice | Iterable[int] | None = None) -> dict:
-    """Per-slot arrays of the requested training episodes (default: every episode that has
-    them), rows in the order requested. Raises DatasetError if one was logged without steps."""
+def load_steps(path: str | Path, episodes: slice | Iterable[int] | None = None, *,
+               progress: bool = False) -> dict:
+    """Per-slot arrays of the requested training episodes (default: every episode whose arrays
+    the file stores), rows in the order requested. Episodes logged without their arrays are
+    replayed exactly from the stored config and seed (:mod:`.replay`, one replay up to the
+    largest of them, each replayed episode checked against its stored summary); ``progress``
+    shows a progress line on stderr when that takes more than a moment."""
     with open_run(path) as run:
         n_total = int(run.meta.get("episodes", 0))
-        logged_all = run.meta.get("log_steps") == "all"
-        if episodes is None and not logged_all:
-            k = _every(run)
+        k = _every(run)
+        if episodes is None and k != 1:
             sel = np.arange(0, n_total, k, dtype=np.int64) if k else np.zeros(0, np.int64)
         else:
             sel = episode_list(episodes, n_total, run)
-        return _load_rollout_steps(run, TOPIC_EPISODE, sel, n_total, "episode")
+        if len(np.unique(sel)) != len(sel):
+            raise ValueError("episodes must not repeat")
+        stored = (sel % k == 0) if k else np.zeros(len(sel), np.bool_)
+        if stored.all():
+            return _load_rollout_steps(run, TOPIC_EPISODE, sel, n_total, "episode")
+        read = _load_rollout_steps(run, TOPIC_EPISODE, sel[stored], n_total, "episode")
+        origin = _Origin(run)
+    summary = load_episodes(path, episodes=slice(0, int(sel[~stored].max()) + 1))
+    rep = replay.replay(load_config(path), summary, episodes=sel[~stored], progress=progress,
+                        **origin.kwargs)
+    out = {}
+    for name, v in read.items():
+        full = np.empty((len(sel),) + v.shape[1:], v.dtype)
+        full[stored] = v
+        full[~stored] = rep.steps[name]
+        out[name] = full
+    return out
+
+
+class _Origin:
+    """The file and versions named by a replay's error messages."""
+
+    def __init__(self, run: RunFile):
+        m = run.meta
+        self.kwargs = {
+            "where": str(run.path),
+            "written_by": (f"replication {m.get('replication_version', '?')}, numba "
+                           f"{m.get('numba', '?')}, numpy {m.get('numpy', '?')}"),
+            "running": f"replication {__version__}, numba {numba.__version__}, numpy "
+                       f"{np.__version__}"}
 
 
 def _every(run: RunFile) -> int:
@@ -173,28 +207,45 @@ def evaluation_episodes(path: str | Path) -> np.ndarray:
     return np.unique(df["train_episode"].to_numpy())
 
 
-def load_evaluation_steps(path: str | Path, train_episode: int | None = None) -> dict:
+def load_evaluation_steps(path: str | Path, train_episode: int | None = None, *,
+                          progress: bool = False) -> dict:
     """Per-slot arrays (P, N) of the evaluation after ``train_episode`` episodes (default: the
-    last one), plus ``path`` (P,) and ``train_episode``."""
+    last one), plus ``path`` (P,) and ``train_episode``; replayed exactly if the file stores
+    evaluations without their arrays (see :func:`load_evaluation_steps_many`)."""
     if train_episode is None:
         with open_run(path) as run:
             chunks = _evaluation_chunks(run)
             if not chunks:
                 raise run.error("the run has no evaluations")
             train_episode = max(ci.message_end_time for ci in chunks) // NS_PER_EPISODE
-    return load_evaluation_steps_many(path, [int(train_episode)])[int(train_episode)]
+    return load_evaluation_steps_many(path, [int(train_episode)],
+                                      progress=progress)[int(train_episode)]
 
 
 def load_evaluation_steps_many(path: str | Path, train_episodes: Iterable[int],
-                               paths: int | None = None) -> dict[int, dict]:
+                               paths: int | None = None, *,
+                               progress: bool = False) -> dict[int, dict]:
     """:func:`load_evaluation_steps` for several evaluations in one pass over the file:
-    ``{train_episode: arrays}``, each holding the first ``paths`` eave paths (default all)."""
+    ``{train_episode: arrays}``, each holding the first ``paths`` eave paths (default all).
+    A file written with ``eval_steps="none"`` stores the evaluations' scalars only: their arrays
+    are replayed exactly (:mod:`.replay`, one replay up to the last requested evaluation,
+    checked against the stored scalars and summaries)."""
     eps = sorted({int(e) for e in train_episodes})
     times = np.asarray(eps, np.int64) * NS_PER_EPISODE
     parts: dict[int, list] = {e: [] for e in eps}
     with open_run(path) as run:
         if not _evaluation_chunks(run):
             raise run.error("the run has no evaluations")
+        if run.meta.get("eval_steps", "all") == "none":
+            origin = _Origin(run)
+        elif run.meta.get("eval_steps", "all") != "all":
+            raise run.error(f"invalid eval_steps {run.meta.get('eval_steps')!r} in the run "
+                            "metadata")
+        else:
+            origin = None
+    if origin is not None:
+        return _replay_evaluations(path, eps, paths, origin, progress)
+    with open_run(path) as run:
         for ci in (run.chunks(TOPIC_EVALUATION, times) if eps else []):
             chunk = run.chunk_data(ci)
             starts, lengths, ltimes = run.messages(chunk, TOPIC_EVALUATION)
@@ -232,6 +283,21 @@ def load_evaluation_steps_many(path: str | Path, train_episodes: Iterable[int],
                   **{name: oi[j] for j, name in enumerate(STEP_ARRAYS[:5])},
                   "reward": of[0], "secrecy_rate": of[1]}
     return out
+
+
+def _replay_evaluations(path, eps: list[int], paths: int | None, origin: "_Origin",
+                        progress: bool) -> dict[int, dict]:
+    stored = load_evaluations(path)
+    have = set(stored["train_episode"].unique().tolist())
+    for e in eps:
+        if e not in have:
+            raise DatasetError(f"{path}: no evaluation after {e} episodes")
+    if not eps:
+        return {}
+    summary = load_episodes(path, episodes=slice(0, eps[-1]))
+    rep = replay.replay(load_config(path), summary, evaluations=eps, stored_evaluations=stored,
+                        paths=paths, progress=progress, **origin.kwargs)
+    return {e: rep.evaluations[e] for e in eps}
 
 
 def load_config(path: str | Path):

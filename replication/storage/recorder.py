@@ -5,6 +5,7 @@ evaluations, Q snapshots, checkpoints). File layout: :mod:`.writer`."""
 from __future__ import annotations
 
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,8 @@ from . import schema, wire
 from .checkpoint import TrackedFile, save_checkpoint
 from .format import (CHUNK_BYTES, COMPRESS_Q_BYTES, LIBRARY, NS_PER_EPISODE, PROFILE, QTABLE_FINAL,
                      SEGMENT_EPISODES, SNAPSHOT_EPISODES, SUMMARY_BLOCK, TOPIC_EPISODE,
-                     TOPIC_EVALUATION, TOPIC_SUMMARY, parse_log_steps, snapshot_name)
+                     TOPIC_EVALUATION, TOPIC_SUMMARY, parse_eval_steps, parse_log_steps,
+                     snapshot_name)
 from .mcap_writer import McapWriter
 from .metadata import metre_tables, qtable_bytes, run_metadata
 from ..config import RunConfig
@@ -45,6 +47,20 @@ def snapshot_every(cfg: RunConfig, tables: Tables) -> int:
     return seg * max(1, round(SNAPSHOT_EPISODES / seg))
 
 
+def _logged_rows(episodes: np.ndarray, every: int) -> np.ndarray:
+    """Rows of a chunk whose episodes keep their step arrays (``log_steps`` cadence K)."""
+    if not every:
+        return np.zeros(0, np.int64)
+    return np.flatnonzero(episodes % every == 0)
+
+
+def _rows(chunk: EpisodeChunk, rows: np.ndarray) -> EpisodeChunk:
+    """The chunk's episodes at ``rows`` (copies)."""
+    return EpisodeChunk(**{f.name: (v[rows] if isinstance(v := getattr(chunk, f.name),
+                                                          np.ndarray) else v)
+                           for f in fields(chunk)})
+
+
 class Recorder:
     """Receives train() callbacks and writes the MCAP; owns the segment/checkpoint logic.
 
@@ -53,9 +69,10 @@ class Recorder:
     """
 
     def __init__(self, cfg: RunConfig, tables: Tables, log_steps: str, stream: TrackedFile,
-                 part: Path):
-        self.cfg, self.tables, self.log_steps = cfg, tables, log_steps
+                 part: Path, eval_steps: str = "all"):
+        self.cfg, self.tables, self.log_steps, self.eval_steps = cfg, tables, log_steps, eval_steps
         self.keep_every = parse_log_steps(log_steps)
+        self.eval_with_steps = parse_eval_steps(eval_steps)
         self.luts = metre_tables(cfg, tables)
         self.stream, self.part = stream, part
         self.writer = McapWriter(stream, chunk_size=CHUNK_BYTES, compression="zstd")
@@ -89,10 +106,11 @@ class Recorder:
                 TOPIC_SUMMARY, "protobuf", ids[schema.EPISODE_SUMMARIES], {}),
             TOPIC_EVALUATION: w.register_channel(
                 TOPIC_EVALUATION, "protobuf", ids[schema.EVALUATION],
-                {**meta, "eval_paths": str(self.cfg.experiment.eval_paths)}),
+                {**meta, "eval_paths": str(self.cfg.experiment.eval_paths),
+                 "eval_steps": self.eval_steps}),
         }
         w.add_metadata("run", run_metadata(self.cfg, self.log_steps, self.segment,
-                                           self.snap_every))
+                                           self.snap_every, self.eval_steps))
 
     def restore(self, ck: dict) -> TrainState:
         """Continue from a checkpoint validated by :func:`.checkpoint.load_checkpoint`."""
@@ -151,12 +169,17 @@ class Recorder:
         self.state = state
         n, e0 = len(chunk), chunk.first_episode
         episodes = np.arange(e0, e0 + n, dtype=np.int64)
-        with_steps = (episodes % self.keep_every == 0) if self.keep_every else np.zeros(n, bool)
-        ch = self.channels[TOPIC_EPISODE]
-        times = episodes * NS_PER_EPISODE
-        blob, off = self._encode(episodes, chunk.xi, True, chunk, chunk.landed,
-                                 chunk.landing_slot, chunk.steps, with_steps, ch, episodes, times)
-        self._timed(self.writer.add_records, ch, blob, off, times)
+        # Format 2: an /episode message only for an episode with step arrays (the summaries of
+        # all are in /episode_summary; the others are replayed exactly, :mod:`.replay`).
+        keep = _logged_rows(episodes, self.keep_every)
+        if len(keep):
+            sub = chunk if len(keep) == n else _rows(chunk, keep)
+            eps = episodes[keep]
+            ch = self.channels[TOPIC_EPISODE]
+            times = eps * NS_PER_EPISODE
+            blob, off = self._encode(eps, sub.xi, True, sub, sub.landed, sub.landing_slot,
+                                     sub.steps, np.ones(len(eps), bool), ch, eps, times)
+            self._timed(self.writer.add_records, ch, blob, off, times)
         for k, v in zip(SUMMARY_FIELDS, (episodes, chunk.xi, chunk.episode_return,
                                          chunk.avg_secrecy_rate, chunk.landed,
                                          chunk.landing_slot, chunk.steps)):
@@ -171,7 +194,7 @@ class Recorder:
         seq = self.eval_seq + np.arange(p)
         self.eval_seq += p
         blob, off = self._encode(np.full(p, episode), np.arange(p), False, ro, ro.landed,
-                                 ro.landing_slot, steps, np.ones(p, bool),
+                                 ro.landing_slot, steps, np.full(p, self.eval_with_steps),
                                  self.channels[TOPIC_EVALUATION], seq,
                                  np.full(p, episode * NS_PER_EPISODE))
         self.eval_msgs.append((episode, blob, off))
@@ -242,7 +265,8 @@ class Recorder:
         if end < self.total:
             self.stream.sync()
             save_checkpoint(self.part, {
-                "config": self.cfg.to_dict(), "log_steps": self.log_steps, **snap,
+                "config": self.cfg.to_dict(), "log_steps": self.log_steps,
+                "eval_steps": self.eval_steps, **snap,
                 "offset": self.stream.pos, "crc": self.stream.crc, "channels": self.channels},
                 state.q, s, w.state())
         self.write_s += time.perf_counter() - t0

@@ -14,17 +14,24 @@ per episode).
 =====================  ===========================  ==============================================
 channel                schema                       one message per
 =====================  ===========================  ==============================================
-``/episode``           ``replication.Episode``      training episode (sequence = episode index);
-                                                    step arrays per ``log_steps``
+``/episode``           ``replication.Episode``      training episode logged with its step arrays
+                                                    (``log_steps``; sequence = episode index)
 ``/episode_summary``   ``replication.EpisodeSummaries``  block of <= 1000 consecutive episodes
                                                     (summary fields only, for fast reading)
 ``/evaluation``        ``replication.Evaluation``   greedy rollout of the Q-table after
                                                     ``train_episode`` episodes along fixed eave
-                                                    path ``path`` (every ``eval_every`` episodes)
+                                                    path ``path`` (every ``eval_every`` episodes);
+                                                    step arrays unless ``eval_steps`` = none
 =====================  ===========================  ==============================================
 
+Format version 2 (``format_version``): episodes without step arrays have no ``/episode`` message
+(version 1 wrote one for every episode, duplicating ``/episode_summary``; readers read both).
+Whatever a file leaves out is replayed exactly on demand (:mod:`.replay`): every episode and
+evaluation of every run is available.
+
 Metadata record ``run``: ``format``, ``format_version``, ``config`` (resolved RunConfig JSON),
-``seed``, ``experiment``, ``run``, ``n_slots``, ``episodes``, ``log_steps``, ``segment_episodes``,
+``seed``, ``experiment``, ``run``, ``n_slots``, ``episodes``, ``log_steps``, ``eval_steps``,
+``segment_episodes``,
 ``snapshot_every``, ``replication_version``, ``git_commit``, ``python``, ``numpy``, ``numba``,
 ``mcap``, ``protobuf``, ``zstandard``. Metadata record ``result`` (written last): ``episodes``,
 ``steps``, ``final_window``, ``mean_return``, ``landing_rate``, ``avg_secrecy_rate``,
@@ -80,7 +87,7 @@ from ..learning.train import final_metrics, q_shape, train
 from ..model.mdp import build_tables
 from .atomic import check_writable
 from .checkpoint import CHECKPOINT_NAME, TrackedFile, load_checkpoint, open_partial_prefix
-from .format import parse_log_steps
+from .format import parse_eval_steps, parse_log_steps
 from .metadata import metre_tables
 from .recorder import Recorder, segment_episodes
 from .recording import write_run_recording
@@ -125,10 +132,14 @@ def _recording(final: Path, rrd_path: Path, rrd_every: int | None) -> None:
 
 
 def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
-               force: bool = False, resume: bool = False, progress: bool = False,
+               eval_steps: str = "all", force: bool = False, resume: bool = False, progress: bool = False,
                rrd_every: int | None = None, rrd: bool = True) -> dict:
     """Train one run and write its MCAP dataset ``<out_dir>/<run>.mcap`` (and, with ``rrd``,
     its default Rerun recording ``<run>.rrd``, :mod:`.recording`).
+
+    ``log_steps`` (all, none, every:K) chooses the training episodes stored with their per-slot
+    arrays, ``eval_steps`` (all, none) whether the greedy evaluations are; the rest is replayed
+    exactly when read (:mod:`.replay`).
 
     ``force`` replaces existing outputs and discards a leftover interrupted run; ``resume``
     continues an interrupted run from its last checkpoint (from scratch if there is none), or,
@@ -144,6 +155,7 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
                         "interrupted run, --resume continues it)")
     t0 = time.perf_counter()
     parse_log_steps(log_steps)
+    parse_eval_steps(eval_steps)
     tables = build_tables(cfg)
     metre_tables(cfg, tables)
     out_dir = Path(out_dir)
@@ -158,7 +170,8 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         check_writable(final, force)
         if rrd_path is not None:
             check_writable(rrd_path, force)
-        out = _train_and_write(cfg, tables, log_steps, final, part, force, resume, progress)
+        out = _train_and_write(cfg, tables, log_steps, eval_steps, final, part, force, resume,
+                               progress)
         stale = final.with_suffix(".rrd")
         if force and rrd_path is None and stale.exists():
             stale.unlink()
@@ -181,13 +194,13 @@ def _finish_recording(cfg, final: Path, rrd_path: Path, rrd_every, t0) -> dict:
             "rrd": str(rrd_path), "wall_s": time.perf_counter() - t0}
 
 
-def _train_and_write(cfg, tables, log_steps, final: Path, part: Path, force: bool,
+def _train_and_write(cfg, tables, log_steps, eval_steps, final: Path, part: Path, force: bool,
                      resume: bool, progress: bool) -> dict:
     seg = segment_episodes(cfg, tables)
     ck = None
     if part.exists():
         if resume:
-            ck = load_checkpoint(part, cfg, log_steps, q_shape(cfg, tables), seg)
+            ck = load_checkpoint(part, cfg, log_steps, q_shape(cfg, tables), seg, eval_steps)
         elif not force:
             raise OutputExistsError(f"{part} holds an interrupted run (use --resume to continue "
                                     "it or --force to start over)")
@@ -202,7 +215,7 @@ def _train_and_write(cfg, tables, log_steps, final: Path, part: Path, force: boo
         info = ck["info"]
         f = open_partial_prefix(part_mcap, info["offset"], info["crc"])
         stream = TrackedFile(f, info["offset"], info["crc"])
-    rec = Recorder(cfg, tables, log_steps, stream, part)
+    rec = Recorder(cfg, tables, log_steps, stream, part, eval_steps)
     try:
         if ck is None:
             rec.start()
