@@ -178,8 +178,6 @@ def test_steps_cadence_and_sampling():
     assert rl.sampled_episodes(10, 4).tolist() == [0, 4, 8, 9]
     assert rl.sampled_episodes(9, 4).tolist() == [0, 4, 8]
     assert rl.sampled_evaluations([300, 100, 200], 200) == [200, 300]
-    assert rl.shown_episodes(1000, "every:10", 100).tolist() == list(range(0, 1000, 100)) + [990]
-    assert rl.shown_episodes(1000, "none", 100).size == 0
     assert logged_episodes(25, "every:10").tolist() == [0, 10, 20]
 
 
@@ -293,8 +291,9 @@ def test_view_web_serves_the_viewer(run_mcap, tmp_path):
 
 
 def test_view_of_a_dataset_with_sparse_steps(tmp_path, capsys):
-    """log_steps=every:K keeps step arrays for e % K == 0 only: a selection gets every
-    episode's scalars and the flights that exist; the default .rrd thins to that cadence."""
+    """log_steps=every:K keeps step arrays for e % K == 0 only; the others are replayed: a
+    selection gets every episode's scalars and flight, the default .rrd the same flights as a
+    fully logged run, and both say how many were replayed."""
     from replication.storage.writer import record_run
 
     cfg = small_config("sparse").replace(learning={"episodes": 60},
@@ -302,10 +301,11 @@ def test_view_of_a_dataset_with_sparse_steps(tmp_path, capsys):
     info = record_run(cfg, tmp_path, log_steps="every:10", rrd_every=20)
     chunks = chunks_by_entity(Path(info["rrd"]))
     assert flight_roots(chunks, "training") == ["episode_000000", "episode_000020",
-                                                "episode_000040", "episode_000050"]
+                                                "episode_000040", "episode_000059"]
     out = tmp_path / "sel.rrd"
     assert main(["view", info["path"], "--episodes", "5:25", "--out", str(out),
                  "--no-open"]) == 0
+    assert "replayed: 18 training flights" in capsys.readouterr().out
     chunks = chunks_by_entity(out)
-    assert flight_roots(chunks, "training") == ["episode_000010", "episode_000020"]
+    assert flight_roots(chunks, "training") == [f"episode_{e:06d}" for e in range(5, 25)]
     assert rows(chunks["/episodes/return"]) == 20

@@ -51,8 +51,11 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: data/runs/<experiment name>)")
     p.add_argument("--log-steps", default="all", metavar="all|none|every:K",
-                   help="per-slot arrays to keep in /episode: all (default), none, or every K-th "
-                        "episode")
+                   help="training episodes stored with their per-slot arrays: all (default), "
+                        "none, or every K-th; the others are replayed exactly when read")
+    p.add_argument("--eval-steps", default="all", choices=("all", "none"),
+                   help="store the greedy evaluations' per-slot arrays (default all); with none "
+                        "only their scalars, the arrays are replayed exactly when read")
     p.add_argument("--rrd-every", type=int, default=None, metavar="K",
                    help="Rerun recording: trajectories of every K-th episode")
     p.add_argument("--no-rrd", action="store_true", help="do not write the Rerun recording")
@@ -90,7 +93,8 @@ def run(args) -> int:
         raise UserError(f"--rrd-every must be >= 1, got {args.rrd_every}")
     out = output_dir(cfg, args.out)
     try:
-        result = record_run(cfg, out, log_steps=args.log_steps, force=args.force,
+        result = record_run(cfg, out, log_steps=args.log_steps, eval_steps=args.eval_steps,
+                            force=args.force,
                             resume=args.resume,
                             progress=not args.no_progress and sys.stderr.isatty(),
                             rrd_every=args.rrd_every, rrd=not args.no_rrd)

@@ -2,7 +2,9 @@
 
 Without ``--episodes`` / ``--episode`` it opens the run's default recording ``<run>.rrd``
 (rebuilt when missing or older than the .mcap); with them it builds a recording of exactly those
-training episodes (and of the evaluations made after them), any episode of the run.
+training episodes (and of the evaluations made after them), any episode of the run: what the
+dataset stores only as summaries is replayed exactly (:mod:`replication.storage.replay`, with a
+progress line on stderr when it takes more than a moment) and marked as replayed.
 """
 
 from __future__ import annotations
@@ -143,16 +145,21 @@ def build(args) -> Path:
             data.load_config(mcap)  # still reject a damaged dataset
             return out
         _check_folder(out)
-        stats = rerun_log.write_run_recording(mcap, out, every=args.every, paths=args.paths)
+        stats = rerun_log.write_run_recording(mcap, out, every=args.every, paths=args.paths,
+                                              progress=True)
     else:
         total = _episode_count(mcap)
         start, stop = resolve_range(spec, total, mcap, args.max_episodes)
         out = args.out or mcap.with_name(f"{mcap.stem}.episodes_{start}-{stop}.rrd")
         _check_folder(out)
-        stats = rerun_log.write_episodes_recording(mcap, out, start, stop, paths=args.paths)
+        stats = rerun_log.write_episodes_recording(mcap, out, start, stop, paths=args.paths,
+                                                   progress=True)
+    replayed = rerun_log.Replayed(stats.replayed_flights, stats.replayed_evaluations)
     print(f"wrote {out} ({stats.bytes / 1e6:.1f} MB: {_n(stats.episodes, 'episode')}, "
           f"{_n(stats.training_flights, 'training flight')}, "
-          f"{_n(stats.evaluations, 'evaluation')})")
+          f"{_n(stats.evaluations, 'evaluation')}"
+          + (f"; {replayed.describe()} exactly from the run's config and seed" if replayed
+             else "") + ")")
     return out
 
 

@@ -294,9 +294,15 @@ def _replay_evaluations(path, eps: list[int], paths: int | None, origin: "_Origi
             raise DatasetError(f"{path}: no evaluation after {e} episodes")
     if not eps:
         return {}
-    summary = load_episodes(path, episodes=slice(0, eps[-1]))
+    with open_run(path) as run:  # stored Q-tables: those rollouts need no training replay
+        have_q = _qtable_names(run)
+        total = int(run.meta.get("episodes", -1))
+    qtables = {e: load_qtable(path, None if e == total else e) for e in eps
+               if e in have_q or (e == total and None in have_q)}
+    train_to = max([e for e in eps if e not in qtables], default=0)
+    summary = load_episodes(path, episodes=slice(0, train_to))
     rep = replay.replay(load_config(path), summary, evaluations=eps, stored_evaluations=stored,
-                        paths=paths, progress=progress, **origin.kwargs)
+                        paths=paths, qtables=qtables, progress=progress, **origin.kwargs)
     return {e: rep.evaluations[e] for e in eps}
 
 

@@ -5,8 +5,9 @@ Training is deterministic and chunk-independent (:mod:`replication.learning.trai
 seed, the same episodes whatever the chunking, greedy evaluations that draw no random numbers.
 So episode E of any run is regenerated exactly by training episodes 0..E again from the start,
 and the evaluation after E episodes by rolling out the greedy policy of the Q-table after E
-episodes along the run's fixed evaluation eave paths. Several requested episodes and
-evaluations cost one replay, up to the largest of them.
+episodes along the run's fixed evaluation eave paths; where the file stores that Q-table (a
+snapshot, or the final one) the rollout starts from it and no training is replayed. Several
+requested episodes and evaluations cost one replay, up to the largest of them.
 
 Every replayed episode (all of 0..E, not only the requested ones) is compared bit for bit with
 the summary the file stores for it (ξ, return, Eq. (8) average secrecy rate, landed, landing
@@ -79,7 +80,8 @@ def replay(cfg: RunConfig, stored_summary: pd.DataFrame, *,
            episodes: Sequence[int] | np.ndarray = (),
            evaluations: Sequence[int] = (),
            stored_evaluations: pd.DataFrame | None = None,
-           paths: int | None = None, where: str = "run", written_by: str = "unknown",
+           paths: int | None = None, qtables: dict[int, np.ndarray] | None = None,
+           where: str = "run", written_by: str = "unknown",
            running: str = "unknown", progress: bool = False) -> Replay:
     """Replay ``cfg``'s training up to the largest requested episode or evaluation.
 
@@ -87,14 +89,18 @@ def replay(cfg: RunConfig, stored_summary: pd.DataFrame, *,
     least every replayed episode. ``episodes``: training episodes whose step arrays to return
     (any order, no repeats). ``evaluations``: training episode counts E after which to roll out
     the first ``paths`` evaluation paths (default all), checked against ``stored_evaluations``
-    (``load_evaluations`` columns). ``where`` / ``written_by`` / ``running`` name the file and
+    (``load_evaluations`` columns); ``qtables`` maps some of those E to the stored Q-table after
+    E episodes, rolled out directly. ``where`` / ``written_by`` / ``running`` name the file and
     the versions in error messages; ``progress`` shows a progress line on stderr once the
     replay takes longer than :data:`PROGRESS_DELAY_S`.
     """
     eps = np.asarray(episodes, np.int64).reshape(-1)
     if len(np.unique(eps)) != len(eps):
         raise ValueError("episodes must not repeat")
+    qtables = qtables or {}
     evals = sorted({int(e) for e in evaluations})
+    direct = [e for e in evals if e in qtables]
+    evals = [e for e in evals if e not in qtables]
     stop = max(int(eps.max()) + 1 if len(eps) else 0, evals[-1] if evals else 0)
     mismatch = _Mismatch(where, written_by, running)
     tables = build_tables(cfg)
@@ -112,8 +118,11 @@ def replay(cfg: RunConfig, stored_summary: pd.DataFrame, *,
            "secrecy_rate": np.zeros((len(eps), n_slots), np.float32)}
     order = np.argsort(eps, kind="stable")
     sorted_eps = eps[order]
-    eval_paths = evaluation_paths(cfg, tables)[:paths] if evals else None
+    eval_paths = evaluation_paths(cfg, tables)[:paths] if evals or direct else None
     result = Replay(steps=out)
+    for e in direct:
+        result.evaluations[e] = _evaluate(cfg, tables, luts, e, qtables[e], eval_paths,
+                                          stored_evaluations, mismatch)
 
     state = initial_state(cfg, tables)
     buf = EpisodeChunk.allocate(max(1, min(REPLAY_CHUNK, stop)), n_slots)
@@ -135,16 +144,22 @@ def replay(cfg: RunConfig, stored_summary: pd.DataFrame, *,
                       chunk.reward[local], chunk.secrecy_rate[local])
             if next_eval < len(evals) and state.episode == evals[next_eval]:
                 e = evals[next_eval]
-                ro = rollout(cfg, tables, state.q, eval_paths)
-                _verify_evaluation(e, ro, stored_evaluations, mismatch)
-                flights = {"train_episode": e, "path": np.arange(len(eval_paths), dtype=np.int64)}
-                _fill(flights, None, luts, ro.uav, ro.eave, ro.action, ro.reward,
-                      ro.secrecy_rate)
-                result.evaluations[e] = flights
+                result.evaluations[e] = _evaluate(cfg, tables, luts, e, state.q, eval_paths,
+                                                  stored_evaluations, mismatch)
                 next_eval += 1
             bar.update(n)
     result.episodes_replayed = stop
     return result
+
+
+def _evaluate(cfg, tables, luts, e: int, q: np.ndarray, eval_paths: np.ndarray,
+              stored: pd.DataFrame | None, mismatch: "_Mismatch") -> dict:
+    """The greedy rollouts of q after e episodes, checked against the stored scalars."""
+    ro = rollout(cfg, tables, q, eval_paths)
+    _verify_evaluation(e, ro, stored, mismatch)
+    flights = {"train_episode": e, "path": np.arange(len(eval_paths), dtype=np.int64)}
+    _fill(flights, None, luts, ro.uav, ro.eave, ro.action, ro.reward, ro.secrecy_rate)
+    return flights
 
 
 def _fill(out: dict, rows, luts, uav, eave, action, reward, secrecy) -> None:

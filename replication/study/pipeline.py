@@ -5,8 +5,9 @@ Steps (each skipped when its output already exists for the same inputs):
 1. the calibration sweep (D3-D5) -> ``<data>/calibration/sweep.csv``;
 2. the training experiments (``fig2``, ``fig3_fig4``, ``extensions``) -> one MCAP dataset (+ .rrd)
    per run under ``<data>/runs/<experiment>/``; the canonical seed logs every step, the other
-   seeds per-episode summaries and evaluations; a dataset whose stored config differs from the
-   experiment definition is recomputed (and says so);
+   seeds per-episode summaries and evaluation scalars; a dataset whose stored config differs from the
+   experiment definition is recomputed (and says so); any episode or evaluation a dataset
+   does not store is replayed exactly when read (:mod:`replication.storage.replay`);
 3. the policy comparison (baselines, exact optima, learners) -> ``<data>/compare/``;
 4. the notebooks, executed with nbclient into ``<out>/report/*.ipynb`` and ``*.html``; they
    write the figures into ``<out>/figures/``;
@@ -66,10 +67,13 @@ def ensure_calibration(data: Path, quick: bool, jobs: int | None) -> pd.DataFram
 def _record(args) -> dict:
     spec, data = args
     cfg = spec.config
-    # Footprint: only the canonical run of an experiment stores every step and a .rrd; every
-    # other episode is replayed exactly on demand (``replication view`` builds the recording).
-    return record_run(cfg, run_path(data, cfg).parent, log_steps="all" if spec.canonical
-                      else "none", force=True, rrd=spec.canonical)
+    # Footprint: only the canonical run of an experiment stores the per-slot arrays of every
+    # episode and evaluation, and a .rrd; the other runs store summaries and evaluation scalars,
+    # and any of their episodes or evaluations is replayed exactly on demand
+    # (:mod:`replication.storage.replay`; ``replication view`` builds the recording).
+    logged = "all" if spec.canonical else "none"
+    return record_run(cfg, run_path(data, cfg).parent, log_steps=logged, eval_steps=logged,
+                      force=True, rrd=spec.canonical)
 
 
 def stale_runs(exp: experiments.Experiment, data: Path) -> list[experiments.RunSpec]:
