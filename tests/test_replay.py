@@ -1,0 +1,158 @@
+"""Exact replay (replication.storage.replay): a run stored with summaries only, or with every
+K-th episode's steps, gives the same per-slot arrays as the fully logged run of the same config
+and seed, for training episodes and greedy evaluations; a file whose stored summaries the replay
+does not reproduce is refused with one line; ``replication view`` shows replayed flights."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import small_config
+from replication import data
+from replication.cli import main
+from replication.errors import DatasetError
+from replication.storage import metadata, recorder, replay
+from replication.storage.writer import record_run
+
+EPISODES = 1200
+CFG = small_config(EPISODES, experiment={"eval_every": 300})
+FIRST, MIDDLE, LAST = 0, EPISODES // 2 + 1, EPISODES - 1
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The same config and seed written fully logged, summary-only and every:7."""
+    root = tmp_path_factory.mktemp("replay")
+    out = {}
+    for name, kw in {"all": {}, "none": {"log_steps": "none", "eval_steps": "none"},
+                     "every": {"log_steps": "every:7"}}.items():
+        out[name] = Path(record_run(CFG, root / name, rrd=False, **kw)["path"])
+    return out
+
+
+def assert_same_arrays(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.asarray(a[k]).dtype == np.asarray(b[k]).dtype, k
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize("kind", ["none", "every"])
+@pytest.mark.parametrize("episodes", [[FIRST], [MIDDLE], [LAST], [LAST, 3, FIRST, MIDDLE, 701]],
+                         ids=["first", "middle", "last", "any-order"])
+def test_load_steps_replays_what_the_file_does_not_store(runs, kind, episodes):
+    assert_same_arrays(data.load_steps(runs[kind], episodes), data.load_steps(runs["all"],
+                                                                              episodes))
+
+
+def test_replay_counts_and_repeats(runs):
+    info = data.run_info(runs["none"])
+    assert info["message_counts"].get("/episode", 0) == 0  # format 2: summaries only
+    assert data.run_info(runs["every"])["message_counts"]["/episode"] == len(range(0, EPISODES, 7))
+    assert data.load_steps(runs["none"])["uav_x"].shape == (0, CFG.scenario.n_slots)
+    with pytest.raises(ValueError, match="must not repeat"):
+        data.load_steps(runs["none"], [5, 5])
+    with pytest.raises(DatasetError, match="no episode 1200"):
+        data.load_steps(runs["none"], [1200])
+
+
+@pytest.mark.parametrize("train_episode", [300, 600, EPISODES], ids=["first", "middle", "last"])
+def test_evaluation_steps_are_replayed(runs, train_episode):
+    assert data.run_info(runs["none"])["eval_steps"] == "none"
+    assert_same_arrays(data.load_evaluation_steps(runs["none"], train_episode),
+                       data.load_evaluation_steps(runs["all"], train_episode))
+
+
+def test_several_evaluations_in_any_order(runs):
+    got = data.load_evaluation_steps_many(runs["none"], [EPISODES, 300, 900], paths=2)
+    ref = data.load_evaluation_steps_many(runs["all"], [900, EPISODES, 300], paths=2)
+    assert sorted(got) == [300, 900, EPISODES]
+    for e in ref:
+        assert_same_arrays(got[e], ref[e])
+    with pytest.raises(DatasetError, match="no evaluation after 100 episodes"):
+        data.load_evaluation_steps(runs["none"], 100)
+
+
+def test_evaluations_without_steps_are_smaller(runs):
+    ev_all = data.load_evaluations(runs["all"])
+    ev_none = data.load_evaluations(runs["none"])
+    assert ev_all.equals(ev_none)  # the scalars are all stored
+    assert runs["none"].stat().st_size < runs["all"].stat().st_size / 3
+
+
+# ----------------------------------------------------------------------------- refusals
+def test_altered_summary_is_refused(tmp_path, monkeypatch):
+    """A file whose /episode_summary holds one value the replay does not reproduce (one ulp
+    off) is refused for every episode at or after it, with one line naming it."""
+    orig = recorder.Recorder.summary_arrays
+
+    def altered(self):
+        s = orig(self)
+        if len(s["avg_secrecy_rate"]) > 700:
+            v = s["avg_secrecy_rate"]
+            v[700] = np.nextafter(v[700], np.inf)
+        return s
+
+    monkeypatch.setattr(recorder.Recorder, "summary_arrays", altered)
+    p = Path(record_run(CFG, tmp_path, rrd=False, log_steps="none", eval_steps="none")["path"])
+    monkeypatch.undo()
+    assert data.load_steps(p, [699])["uav_x"].shape == (1, CFG.scenario.n_slots)
+    for call in (lambda: data.load_steps(p, [900, 3]),
+                 lambda: data.load_evaluation_steps(p, 900)):
+        with pytest.raises(DatasetError) as exc:
+            call()
+        msg = str(exc.value)
+        assert "\n" not in msg and str(p) in msg, msg
+        assert "episode 700" in msg and "avg_secrecy_rate" in msg, msg
+
+
+def test_altered_evaluation_is_refused(tmp_path, monkeypatch):
+    orig = recorder.Recorder.on_eval
+
+    def on_eval(self, episode, ro):
+        if episode == 600:
+            ro.landing_slot = ro.landing_slot.copy()
+            ro.landing_slot[1] += 1
+        orig(self, episode, ro)
+
+    monkeypatch.setattr(recorder.Recorder, "on_eval", on_eval)
+    p = Path(record_run(CFG, tmp_path, rrd=False, log_steps="none", eval_steps="none")["path"])
+    monkeypatch.undo()
+    data.load_evaluation_steps(p, 300)
+    with pytest.raises(DatasetError, match=r"evaluation after 600 episodes \(path 1\).*"
+                                           "landing_slot"):
+        data.load_evaluation_steps(p, 600)
+
+
+def test_unknown_format_version_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(metadata, "FORMAT_VERSION", "99")
+    p = record_run(small_config(50), tmp_path, rrd=False)["path"]
+    with pytest.raises(DatasetError, match="format version '99' is not readable"):
+        data.load_episodes(p)
+
+
+def test_bad_eval_steps_value_is_refused(tmp_path):
+    from replication.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="eval_steps"):
+        record_run(small_config(50), tmp_path, rrd=False, eval_steps="some")
+
+
+# ----------------------------------------------------------------------------- view
+def test_view_shows_a_replayed_flight(runs, tmp_path, capsys, monkeypatch):
+    from rerun.chunk import RrdReader
+
+    monkeypatch.setattr(replay, "PROGRESS_DELAY_S", 0.0)  # show the progress line at once
+    out = tmp_path / "last.rrd"
+    assert main(["view", str(runs["none"]), "--episode", str(LAST), "--out", str(out),
+                 "--no-open"]) == 0
+    cap = capsys.readouterr()
+    assert "1 training flight," in cap.out and "replayed: 1 training flight, 1 evaluation" \
+        in cap.out, cap.out
+    assert "replaying" in cap.err
+    entities = {c.entity_path for c in RrdReader(str(out)).stream()}
+    assert any(e.startswith(f"/training/episode_{LAST:06d}") for e in entities), entities
+    assert any("__properties" in e and "replay" in e for e in entities), entities
