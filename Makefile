@@ -35,6 +35,7 @@ figures: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_training.py
 	$(BIN)/python benchmarks/bench_logging.py
+	$(BIN)/python benchmarks/bench_replay.py
 
 lock: $(STAMP)
 	$(BIN)/python -m pip install --quiet uv
