@@ -1,0 +1,191 @@
+"""A learner of the ablation: the paper's Algorithm 1 with its design choices as parameters,
+trained by the kernel of :mod:`replication.learning.general` and scored exactly.
+
+:class:`Variant` names every choice (its fields are documented below, each with the paper's
+value); ``None`` takes the value from the run's :class:`~replication.config.RunConfig`, so
+``Variant()`` is the paper's learner. :data:`SOLVER` is the learner that solves problem (9)
+(see the report's "What it takes" section and ``paper/deviations.md``, D23-D27).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import general
+from .train import seed_streams
+from ..config import RunConfig
+from ..errors import ConfigError
+from ..model import optimum
+from ..model.mdp import Tables, build_tables
+
+#: largest visit count tabulated for the step-size schedule ``max(α, n^-ω)``
+MAX_VISIT_TABLE = 10_000_000
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Design choices of one tabular Q-learner; the defaults are the paper's (Eqs. (14)-(19))."""
+
+    w_sec: float = 1.0
+    """Weight of R_sec (Eq. (7)) in the reward (paper: 1, Eq. (17))."""
+    c_rd: float = 1.0
+    """Weight of the GU-distance reward ζ/d_u of Eq. (16) (paper: 1; 0 drops it)."""
+    c_pbs: float = 0.0
+    """Weight of potential-based shaping F = γΦ(s') − Φ(s) with Φ = ζ/d_u (Ng, Harada & Russell
+    1999: it cannot change the optimal policy). Paper: 0."""
+    eta: float | None = None
+    """η of the landing-distance penalty r_l, Eq. (16) (None: the config's; 0 drops r_l)."""
+    r_pen: float | None = None
+    """Boundary penalty r_pen (None: the config's)."""
+    r_f: float | None = None
+    """Landing reward r_f (None: the config's; 0 drops it)."""
+    land_sec: bool = False
+    """The landing step also earns w_sec R_sec at the landing point (the objective counts the
+    slot of arrival; the paper's Eq. (17) pays r_f only, D7)."""
+    mask: bool = False
+    """Constraint (9b) as a feasibility mask: only moves that keep the landing point reachable
+    in the slots left are allowed (paper: (9b) only through the rewards r_l and r_f)."""
+    landing_mode: int = 0
+    """0: reaching the landing point is terminal (the paper's s_L, D9); 1: terminal, with the
+    observed hover slots' R_sec as its return; 2: not terminal."""
+    end_bootstrap: bool = True
+    """The move into slot N bootstraps like any other (the paper's time-free learner, D11)."""
+    mask_boot: bool = True
+    """With the mask, the max of Eq. (15) runs over the allowed actions of the next slot."""
+    time_aware: bool = False
+    """The slot index is part of the state (D10; Q has N−1 times more entries)."""
+    gamma: float | None = None
+    """Discount factor γ of Eq. (15) (None: the config's, 0.99)."""
+    alpha: float | None = None
+    """Step size α of Eq. (15), or the floor of the visit-count schedule (None: the config's)."""
+    alpha_mode: int = 0
+    """0: constant α (paper); 1: α_n = max(α, n^-ω) with n the visits of (s, a)."""
+    omega: float = 1.0
+    """Exponent ω of the visit-count schedule."""
+    q0: float | None = None
+    """Initial Q value (None: the config's q0)."""
+    xi_step: float | None = None
+    """Linear decrement of ξ per episode (None: Eq. (19), 2 ξ0 / episodes)."""
+    xi_mult: float = 1.0
+    """Multiplicative decay of ξ per episode (1: none, the paper)."""
+    xi_f: float | None = None
+    """Lower bound ξ_f (None: the config's)."""
+
+    def replace(self, **changes) -> "Variant":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "learner") -> "Variant":
+        """A Variant from a TOML/JSON table; unknown keys and wrong types are ConfigErrors."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        out = {}
+        for k, v in data.items():
+            if k not in names:
+                raise ConfigError(f"{where}.{k}: unknown learner option (choose from "
+                                  f"{', '.join(names)})")
+            kind = bool if names[k].type in ("bool", bool) else (
+                int if names[k].type in ("int", int) else float)
+            if kind is bool and not isinstance(v, bool) or kind is not bool and (
+                    isinstance(v, bool) or not isinstance(v, (int, float))
+                    or kind is int and not isinstance(v, int)):
+                raise ConfigError(f"{where}.{k}: expected {kind.__name__}, got {v!r}")
+            out[k] = kind(v)
+        variant = cls(**out)
+        variant.check(where)
+        return variant
+
+    def check(self, where: str = "learner") -> None:
+        def need(ok, field, msg):
+            if not ok:
+                raise ConfigError(f"{where}.{field}: {msg}")
+
+        need(self.landing_mode in (0, 1, 2), "landing_mode", "must be 0, 1 or 2")
+        need(self.alpha_mode in (0, 1), "alpha_mode", "must be 0 or 1")
+        need(self.gamma is None or 0 <= self.gamma <= 1, "gamma", "must be in [0, 1]")
+        need(self.alpha is None or 0 < self.alpha <= 1, "alpha", "must be in (0, 1]")
+        need(self.omega > 0, "omega", "must be > 0")
+        need(0 < self.xi_mult <= 1, "xi_mult", "must be in (0, 1]")
+        for name in ("w_sec", "c_rd", "c_pbs", "eta", "r_pen", "r_f", "q0", "xi_step", "xi_f"):
+            v = getattr(self, name)
+            need(v is None or np.isfinite(v), name, "must be finite")
+        need(self.gamma is None or self.gamma < 1 or not self.end_bootstrap
+             or self.time_aware or self.mask, "gamma",
+             "γ = 1 needs a finite horizon (time_aware, mask, or end_bootstrap = false)")
+
+    def params(self, cfg: RunConfig, episodes: int) -> general.Params:
+        """The kernel's :class:`~replication.learning.general.Params` for a run of ``episodes``."""
+        r, lc = cfg.reward, cfg.learning
+        alpha = lc.alpha if self.alpha is None else self.alpha
+        if self.alpha_mode == 1:
+            n_max = int(min(MAX_VISIT_TABLE, alpha ** (-1.0 / self.omega) + 2))
+            n = np.arange(n_max + 1, dtype=np.float64)
+            n[0] = 1.0
+            tab = np.maximum(alpha, n ** (-self.omega))
+            tab[-1] = alpha
+        else:
+            tab = np.full(1, alpha)
+        return general.Params(
+            w_sec=float(self.w_sec), c_rd=float(self.c_rd), c_pbs=float(self.c_pbs),
+            eta=float(r.eta if self.eta is None else self.eta),
+            r_pen=float(r.r_pen if self.r_pen is None else self.r_pen),
+            r_f=float(r.r_f if self.r_f is None else self.r_f), land_sec=bool(self.land_sec),
+            mask=bool(self.mask), landing_mode=int(self.landing_mode),
+            end_bootstrap=bool(self.end_bootstrap),
+            gamma=float(lc.gamma if self.gamma is None else self.gamma), alpha=float(alpha),
+            alpha_mode=int(self.alpha_mode), omega=float(self.omega),
+            xi_step=float(2.0 * lc.xi0 / episodes if self.xi_step is None else self.xi_step),
+            xi_mult=float(self.xi_mult), xi_f=float(lc.xi_f if self.xi_f is None else self.xi_f),
+            mask_boot=bool(self.mask_boot), alpha_tab=tab)
+
+
+#: The learner that solves problem (9): the objective itself as the reward (R_sec per slot,
+#: the landing slot included; no ζ/d_u, r_l, r_f or r_pen), (9b) as a feasibility mask,
+#: landing terminal, no bootstrap past slot N, the paper's time-free state, γ = 0.85 and the
+#: step size max(0.01, n^-1/2). Every other choice (ξ schedule, q0 = 0) is the paper's or
+#: neutral; the ablation measures each.
+SOLVER = Variant(w_sec=1.0, c_rd=0.0, eta=0.0, r_pen=0.0, r_f=0.0, land_sec=True, mask=True,
+                 landing_mode=0, end_bootstrap=False, gamma=0.85, q0=0.0, alpha=0.01,
+                 alpha_mode=1, omega=0.5)
+
+
+def train_variant(cfg: RunConfig, variant: Variant, episodes: int, seed: int,
+                  tables: Tables | None = None, chunk: int = 10_000) -> np.ndarray:
+    """Train ``variant`` for ``episodes`` from root seed ``seed`` (the training stream of
+    :func:`replication.learning.train.seed_streams`); returns Q, (1 or N-1, U, E, 5)."""
+    tables = tables or build_tables(cfg)
+    env = general.make_env(tables)
+    par = variant.params(cfg, episodes)
+    t = tables.n_slots - 1 if variant.time_aware else 1
+    q0 = cfg.learning.q0 if variant.q0 is None else variant.q0
+    q = np.full((t, tables.n_uav, tables.n_eave, general.N_ACT), float(q0))
+    nv = np.zeros(q.shape if par.alpha_mode == 1 else (1, 1, 1, 1), np.int32)
+    rng = seed_streams(cfg.replace(experiment={"seed": int(seed)}))[0]
+    out_avg = np.zeros(chunk)
+    out_landed = np.zeros(chunk, np.bool_)
+    out_steps = np.zeros(chunk, np.int32)
+    xi, done = cfg.learning.xi0, 0
+    while done < episodes:
+        n = min(chunk, episodes - done)
+        xi = general.train_variant_chunk(q, nv, env, par, rng, xi, n, out_avg, out_landed,
+                                         out_steps)
+        done += n
+    return q
+
+
+def greedy_policy(q: np.ndarray, variant: Variant, tables: Tables) -> np.ndarray:
+    """The greedy action table of a trained Q (masked argmax if the variant acts masked)."""
+    return general.greedy_table(q, general.make_env(tables), variant.mask)
+
+
+def exact_outcome(q: np.ndarray, variant: Variant, tables: Tables) -> tuple[float, float]:
+    """(E[Eq. (8)], P(9b)) of the greedy policy, by exact policy evaluation over the eave's
+    random walk (:func:`replication.model.optimum.policy_expectation`)."""
+    return optimum.policy_expectation(tables, greedy_policy(q, variant, tables))
