@@ -15,6 +15,7 @@ import dataclasses
 import inspect
 import json
 import math
+import os
 import textwrap
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -26,7 +27,8 @@ import tomli_w
 from .errors import ConfigError
 
 __all__ = ["ConfigError", "ExperimentConfig", "LearningConfig", "RewardConfig", "RunConfig",
-           "ScenarioConfig", "field_docs", "load_config", "save_config", "validate"]
+           "ScenarioConfig", "check_memory", "field_docs", "load_config", "memory_estimate",
+           "memory_limit", "save_config", "validate"]
 
 
 @dataclass(frozen=True)
@@ -194,9 +196,14 @@ def _coerce(value: Any, hint: Any, where: str):
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise ConfigError(f"{where}: must be finite, got an integer of "
+                              f"{value.bit_length()} bits") from None
         if not math.isfinite(value):
             raise ConfigError(f"{where}: must be finite, got {value!r}")
-        return float(value)
+        return value
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, got {value!r}")
@@ -210,7 +217,110 @@ def _coerce(value: Any, hint: Any, where: str):
 
 def _on_grid(v: float, spacing: float, half: float) -> bool:
     k = (v + half) / spacing
+    if not math.isfinite(k):
+        return False
     return abs(k - round(k)) < 1e-9 and -1e-9 <= v + half <= 2 * half + 1e-9
+
+
+# ------------------------------------------------------------------ storage and memory limits
+INT32_MAX = 2**31 - 1
+UINT32_MAX = 2**32 - 1
+#: Grid points per axis: U = K^2 point indices must fit the int32 buffers of the kernels.
+MAX_AXIS_POINTS = math.isqrt(INT32_MAX)
+#: Slots: landing_slot / steps are uint32 fields and int32 kernel buffers.
+MAX_SLOTS = INT32_MAX
+#: Episodes: the episode field is a uint32 (log_time = episode x 1e9 ns < 2^63 then holds too).
+MAX_EPISODES = UINT32_MAX
+MAX_EVAL_PATHS = UINT32_MAX  #: the evaluation path index is a uint32 field
+MAX_SEED = 2**64 - 1
+CHUNK_EPISODES = 1000  #: episodes per kernel call (train(chunk_episodes=...))
+MEMORY_ENV = "REPLICATION_MEMORY_LIMIT"
+
+
+def memory_limit() -> int:
+    """Bytes a run may plan to use: ``$REPLICATION_MEMORY_LIMIT`` (bytes, or with a K/M/G/T
+    suffix), else half the physical memory."""
+    text = os.environ.get(MEMORY_ENV, "").strip()
+    if text:
+        units = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
+        mult = units.get(text[-1:].upper(), 1)
+        digits = text[:-1] if mult > 1 else text
+        try:
+            value = float(digits) * mult
+        except ValueError:
+            value = float("nan")
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{MEMORY_ENV}: expected a size such as 8G, got {text!r}")
+        return int(value)
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    except (OSError, ValueError):  # pragma: no cover - not POSIX
+        return 8 << 30
+
+
+def _message_bytes(n_slots: int) -> int:
+    """Upper bound of one encoded Episode/Evaluation record (see ``storage.wire``)."""
+    return 23 + 7 * 11 + 5 * (6 + 5 * n_slots) + 2 * (6 + 4 * n_slots)
+
+
+def memory_estimate(cfg: "RunConfig", optimum: bool = False,
+                    paths: int | None = None) -> list[tuple[str, str, int]]:
+    """(field, what, bytes) of every large table and buffer a run of cfg allocates, from the
+    config alone (nothing is built). With ``optimum``, also the backward-induction tables of
+    ``replication compare`` over ``paths`` eave paths."""
+    s, l, e = cfg.scenario, cfg.learning, cfg.experiment
+    k = int(round(s.plane_size_m / s.grid_spacing_m)) + 1
+    u, m = k * k, s.eave_points * s.eave_points
+    n = s.n_slots
+    t = n - 1 if l.time_aware else 1
+    ep, p = l.episodes, e.eval_paths
+    f_u, f_e, f_n = "scenario.grid_spacing_m", "scenario.eave_points", "scenario.flight_time_s"
+
+    def largest(*pairs):  # the field whose factor dominates a product
+        return max(pairs, key=lambda fp: fp[1])[0]
+
+    q_field = largest((f_u, u), (f_e, m), ("learning.time_aware" if l.time_aware else f_u, t))
+    per_slot = 4 + 4 + 1 + 4 + 4  # uav, eave int32; action int8; reward, secrecy float32
+    evals = max(1, round(10_000 / e.eval_every)) if e.eval_every else 0
+    out = [
+        (q_field, f"Q-table ({t}, {u}, {m}, 5) float64, with its checkpoint and attachment "
+                  "copies", 3 * t * u * m * 5 * 8),
+        (largest((f_u, u), (f_e, m)), f"secrecy table ({u}, {m}) float64 and its temporaries",
+         6 * u * m * 8),
+        ("learning.episodes", f"per-episode summaries of {ep} episodes", 3 * ep * 41),
+        (f_n, f"chunk buffers ({CHUNK_EPISODES}, {n})",
+         CHUNK_EPISODES * (n * per_slot + _message_bytes(n))),
+        ("experiment.eval_paths", f"evaluation buffers ({p}, {n}) x {max(evals, 1)} held",
+         (p * n * (per_slot + 4 + 16) + evals * p * _message_bytes(n)) if e.eval_every else 0),
+    ]
+    if optimum:
+        pp = paths or 1
+        out.append((largest((f_u, u), (f_e, m), (f_n, n)),
+                     f"optimum tables ({n}, {u}, {m}) float64 + int8", n * u * m * 9))
+        out.append(("--paths", f"clairvoyant tables ({pp} paths, {n}, {u})",
+                    2 * n * u * 8 + pp * n * 8 * 4))
+    return out
+
+
+def check_memory(cfg: "RunConfig", optimum: bool = False, paths: int | None = None) -> int:
+    """Raise ConfigError naming the dominant field if the estimate exceeds :func:`memory_limit`;
+    return the estimate in bytes."""
+    terms = memory_estimate(cfg, optimum, paths)
+    total = sum(b for _, _, b in terms)
+    limit = memory_limit()
+    if total > limit:
+        where, what, big = max(terms, key=lambda x: x[2])
+        raise ConfigError(f"{where}: the run would need about {_size(total)} of memory "
+                          f"({what}: {_size(big)}), more than the limit {_size(limit)} "
+                          f"({MEMORY_ENV}, default half the physical memory)")
+    return total
+
+
+def _size(b: int) -> str:
+    for unit, k in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if b >= k:
+            return f"{b / k:.3g} {unit}"
+    return f"{b} bytes"
 
 
 def validate(cfg: RunConfig) -> None:
@@ -225,13 +335,21 @@ def validate(cfg: RunConfig) -> None:
                  "uav_speed_mps", "eave_speed_mps", "flight_time_s"):
         need(getattr(s, name) > 0, f"scenario.{name}", f"must be positive, got {getattr(s, name)}")
     k = s.plane_size_m / s.grid_spacing_m
+    need(math.isfinite(k) and k + 1 <= MAX_AXIS_POINTS, "scenario.grid_spacing_m",
+         f"plane_size_m / grid_spacing_m = {k:.4g} intervals per axis; at most "
+         f"{MAX_AXIS_POINTS - 1} fit the int32 grid point indices")
     need(abs(k - round(k)) < 1e-9, "scenario.grid_spacing_m",
          f"must divide plane_size_m={s.plane_size_m} into whole intervals")
+    need(s.plane_size_m / 2 <= INT32_MAX, "scenario.plane_size_m",
+         f"positions are stored as sint32 metres; +-{s.plane_size_m / 2:.4g} m do not fit")
     need(abs(s.uav_speed_mps * s.slot_s - s.grid_spacing_m) < 1e-9, "scenario.uav_speed_mps",
          "V_u * slot_s must equal grid_spacing_m (one grid move per slot, D1)")
     need(abs(s.eave_speed_mps * s.slot_s - s.eave_spacing_m) < 1e-9, "scenario.eave_speed_mps",
          "V_e * slot_s must equal eave_spacing_m (one eave-grid move per slot)")
     n = s.flight_time_s / s.slot_s
+    need(math.isfinite(n) and n <= MAX_SLOTS, "scenario.flight_time_s",
+         f"flight_time_s / slot_s = {n:.4g} slots; at most {MAX_SLOTS} fit the uint32 "
+         "landing_slot/steps fields and the int32 buffers")
     need(abs(n - round(n)) < 1e-9 and round(n) >= 2, "scenario.flight_time_s",
          "must be a whole number (>= 2) of slots")
     need(s.log_base > 1, "scenario.log_base", f"must be > 1, got {s.log_base}")
@@ -240,8 +358,11 @@ def validate(cfg: RunConfig) -> None:
         x, y = getattr(s, name)
         need(_on_grid(x, s.grid_spacing_m, half) and _on_grid(y, s.grid_spacing_m, half),
              f"scenario.{name}", f"({x}, {y}) is not a grid point of the plane")
-    need(isinstance(s.eave_points, int) and s.eave_points >= 1, "scenario.eave_points",
-         f"must be a positive integer, got {s.eave_points}")
+    need(isinstance(s.eave_points, int) and 1 <= s.eave_points <= MAX_AXIS_POINTS,
+         "scenario.eave_points", f"must be an integer in 1..{MAX_AXIS_POINTS} (int32 eave "
+         f"point indices), got {_short(s.eave_points)}")
+    need((s.eave_points - 1) * s.eave_spacing_m / 2 <= INT32_MAX, "scenario.eave_spacing_m",
+         "positions are stored as sint32 metres; the eave area does not fit")
     ehalf = (s.eave_points - 1) * s.eave_spacing_m / 2
     need(ehalf <= half + 1e-9, "scenario.eave_points",
          f"eave area (+-{ehalf} m) extends outside the plane (+-{half} m)")
@@ -261,34 +382,105 @@ def validate(cfg: RunConfig) -> None:
     need(0 <= l.gamma < 1, "learning.gamma", f"must be in [0, 1), got {l.gamma}")
     need(0 <= l.xi_f <= l.xi0 <= 1, "learning.xi0",
          f"need 0 <= xi_f <= xi0 <= 1, got xi0={l.xi0}, xi_f={l.xi_f}")
-    need(l.episodes >= 1, "learning.episodes", f"must be >= 1, got {l.episodes}")
-    need(e.seed >= 0, "experiment.seed", f"must be >= 0, got {e.seed}")
-    need(e.eval_every >= 0, "experiment.eval_every", f"must be >= 0, got {e.eval_every}")
-    need(e.eval_paths >= 1, "experiment.eval_paths", f"must be >= 1, got {e.eval_paths}")
+    need(1 <= l.episodes <= MAX_EPISODES, "learning.episodes",
+         f"must be in 1..{MAX_EPISODES} (the uint32 episode field of the logs), got "
+         f"{_short(l.episodes)}")
+    need(0 <= e.seed <= MAX_SEED, "experiment.seed",
+         f"must be in 0..2^64-1, got {_short(e.seed)}")
+    need(0 <= e.eval_every <= MAX_EPISODES, "experiment.eval_every",
+         f"must be in 0..{MAX_EPISODES}, got {_short(e.eval_every)}")
+    need(1 <= e.eval_paths <= MAX_EVAL_PATHS, "experiment.eval_paths",
+         f"must be in 1..{MAX_EVAL_PATHS} (the uint32 path field), got {_short(e.eval_paths)}")
     for name in ("name", "run"):
         v = getattr(e, name)
         need(v != "" and all(c.isalnum() or c in "-_." for c in v) and not v.startswith("."),
-             f"experiment.{name}", f"must be a non-empty file-name-safe string, got {v!r}")
+             f"experiment.{name}", f"must be a non-empty file-name-safe string, got "
+             f"{_short(v)}")
+        need(len(v) <= 200, f"experiment.{name}", f"at most 200 characters, got {len(v)}")
+    check_memory(cfg)
+
+
+def _short(v: Any) -> str:
+    """repr of a value, cut to one short line (huge integers and strings in messages)."""
+    if isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 64:
+        return f"an integer of {v.bit_length()} bits"
+    text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def load_config(path: str | Path) -> RunConfig:
     """Load a RunConfig from a .toml or .json file (missing keys take the defaults)."""
     p = Path(path)
+    if p.suffix not in (".toml", ".json"):
+        raise ConfigError(f"config file {p}: unsupported extension (use .toml or .json)")
     try:
-        text = p.read_bytes()
+        with open(p, "rb") as f:  # a FIFO (--config <(...)) is fine: read to its end
+            text = f.read(MAX_CONFIG_BYTES + 1)
     except OSError as exc:
-        raise ConfigError(f"cannot read config file {p}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"config file {p}: larger than {MAX_CONFIG_BYTES} bytes")
+    return RunConfig.from_dict(parse_config_text(text, p.suffix, str(p)))
+
+
+#: A config is a few hundred bytes; anything beyond this is refused before parsing.
+MAX_CONFIG_BYTES = 1 << 20
+MAX_NESTING = 32
+
+
+def _no_duplicates(pairs):
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise ConfigError(f"duplicate key {_short(k)}")
+        out[k] = v
+    return out
+
+
+def _nesting(text: str) -> int:
+    """Maximal bracket depth outside strings (JSON and TOML; quotes in TOML literals and
+    comments may only overestimate it)."""
+    depth = best = 0
+    quote = None
+    escape = False
+    for ch in text:
+        if quote:
+            if escape:
+                escape = False
+            elif ch == "\\" and quote == '"':
+                escape = True
+            elif ch == quote:
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+            best = max(best, depth)
+        elif ch in "]}":
+            depth -= 1
+    return best
+
+
+def parse_config_text(text: bytes, suffix: str, where: str = "config") -> Any:
+    """The dict of a .toml/.json config text; ConfigError (one line) for anything else,
+    duplicate JSON keys and deep nesting included."""
     try:
-        if p.suffix == ".toml":
-            data = tomllib.loads(text.decode())
-        elif p.suffix == ".json":
-            data = json.loads(text)
-        else:
-            raise ConfigError(f"config file {p}: unsupported extension (use .toml or .json)")
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        msg = str(exc).splitlines()[0]
-        raise ConfigError(f"config file {p}: cannot parse: {msg}") from None
-    return RunConfig.from_dict(data)
+        s = text.decode()
+        if _nesting(s) > MAX_NESTING:
+            raise ConfigError(f"config file {where}: nested deeper than {MAX_NESTING} levels")
+        if suffix == ".toml":
+            return tomllib.loads(s)
+        return json.loads(s, object_pairs_hook=_no_duplicates)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith("config file") else
+                          f"config file {where}: {msg}") from None
+    except RecursionError:
+        raise ConfigError(f"config file {where}: nested too deeply") from None
+    except (tomllib.TOMLDecodeError, ValueError, UnicodeDecodeError) as exc:
+        # JSONDecodeError is a ValueError; so is an integer of more than 4300 digits
+        msg = (str(exc).splitlines() or [type(exc).__name__])[0][:200]
+        raise ConfigError(f"config file {where}: cannot parse: {msg}") from None
 
 
 def save_config(cfg: RunConfig, path: str | Path) -> None:

@@ -43,3 +43,12 @@ class MissingDataError(RunFailed):
 
 class PipelineError(RunFailed):
     """A step of ``make figures`` failed; the message says which and where to look."""
+
+
+def os_error_text(exc: OSError) -> str:
+    """One line of an OSError: ``path: reason`` (both paths of a rename), for the messages of
+    :class:`UserError` that report filesystem problems (read-only folder, a path through a file,
+    a name too long, a full disk, ``/proc``...)."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
+    return f"{' -> '.join(paths)}: {reason}" if paths else reason

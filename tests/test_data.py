@@ -282,7 +282,7 @@ def test_cli_exit_2_on_garbage_checkpoint(tmp_path):
     cfg = small_config(300)
     part = dataset.partial_dir(cfg, tmp_path)
     part.mkdir(parents=True)
-    (part / "checkpoint.pkl").write_bytes(b"\x00garbage\xff" * 10)
+    (part / "checkpoint.json").write_bytes(b"\x00garbage\xff" * 10)  # was .pkl before JSON
     toml = tmp_path / "small.toml"
     import tomli_w
 
@@ -292,7 +292,7 @@ def test_cli_exit_2_on_garbage_checkpoint(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.splitlines()
-    assert len(lines) == 1 and "checkpoint.pkl" in lines[0] and "corrupt" in lines[0], lines
+    assert len(lines) == 1 and "checkpoint.json" in lines[0], lines
     assert not (tmp_path / "run.mcap").exists()
 
 

@@ -250,7 +250,10 @@ def test_header_metadata_attachments(run):
         assert run_meta[key], key
     assert run_meta["git_commit"].endswith("-tests")  # pinned by conftest
     assert float(meta["result"]["mean_return"]) == run["result"]["mean_return"]
-    assert set(atts) == {"qtable/final.npy"}  # 2,500 episodes: no 20,000-episode snapshot
+    # 2,500 episodes: no 20,000-episode snapshot; config.json is the CRC-covered config copy
+    assert set(atts) == {"config.json", "qtable/final.npy"}
+    assert atts["config.json"].data == run_meta["config"].encode()
+    assert run_meta["format_version"] == "2"
     import io
 
     q = np.load(io.BytesIO(atts["qtable/final.npy"].data))
@@ -280,12 +283,12 @@ def test_snapshots_and_time_aware_final_only(tmp_path):
     dataset.record_run(cfg, tmp_path / "a", rrd=False, log_steps="none")
     with open(tmp_path / "a" / "run.mcap", "rb") as f:
         names = sorted(a.name for a in make_reader(f).iter_attachments())
-    assert names == ["qtable/episode-0020000.npy", "qtable/final.npy"]
+    assert names == ["config.json", "qtable/episode-0020000.npy", "qtable/final.npy"]
     ta = small_config(20_500, learning={"time_aware": True}, experiment={"eval_every": 0})
     dataset.record_run(ta, tmp_path / "b", rrd=False, log_steps="none")
     with open(tmp_path / "b" / "run.mcap", "rb") as f:
         names = sorted(a.name for a in make_reader(f).iter_attachments())
-    assert names == ["qtable/final.npy"]
+    assert names == ["config.json", "qtable/final.npy"]
 
 
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")

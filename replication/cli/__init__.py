@@ -11,15 +11,32 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
+import math
 import os
 import sys
 
 from .. import __version__
-from ..errors import RunFailed, UserError
+from ..errors import RunFailed, UserError, os_error_text
 
 #: Modules that contribute subcommands, in help order.
 COMMAND_MODULES = ["replication.cli.train", "replication.cli.compare",
                    "replication.cli.figures", "replication.cli.view"]
+
+
+def json_text(obj) -> str:
+    """Strict JSON of obj: a non-finite float (NaN, +-inf) becomes null, never a bare
+    ``NaN``/``Infinity`` that JSON parsers reject."""
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(obj), allow_nan=False)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,6 +72,13 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as exc:  # last resort; the commands name what they were doing first
+        sys.stderr.write(f"replication: error: {os_error_text(exc)}\n")
+        return 2
+    except (MemoryError, RecursionError) as exc:  # last resort: one line, not a traceback
+        sys.stderr.write(f"replication: error: out of {'memory' if isinstance(exc, MemoryError) else 'stack'}"
+                         f" ({type(exc).__name__}); the input is too large\n")
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
 
-from ..config import RunConfig, load_config
+from ..config import RunConfig, check_memory, load_config
+from . import json_text
 from ..errors import UserError
 from ..learning.learners import LEARNERS
 
@@ -46,6 +46,7 @@ def run(args) -> int:
     cfg = load_config(args.config) if args.config else RunConfig()
     if args.paths < 1:
         raise UserError(f"--paths must be >= 1, got {args.paths}")
+    check_memory(cfg, optimum=True, paths=args.paths)
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     if args.seeds < 1:
@@ -60,7 +61,7 @@ def run(args) -> int:
                     progress=not args.no_progress and sys.stderr.isatty())
     if args.json:
         rows = [{k: _number(row[k]) for k in JSON_KEYS} for row in table.to_dict("records")]
-        print(json.dumps(rows))
+        print(json_text(rows))
     else:
         print(table.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
     return 0

@@ -7,7 +7,6 @@ plus the Rerun recording ``<out>/<run>.rrd``. The default
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from ..config import RunConfig, load_config
 from ..errors import UserError
 from ..storage.checkpoint import CHECKPOINT_NAME
 from ..storage.format import parse_log_steps
+from . import json_text
 
 #: flag -> (section, field, type)
 OVERRIDES = {
@@ -101,11 +101,10 @@ def run(args) -> int:
         raise
     report = {k: result[k] for k in ("episodes", "final_window", "mean_return", "landing_rate",
                                      "avg_secrecy_rate", "mean_landing_slot", "steps")}
-    report = {k: (None if isinstance(v, float) and v != v else v) for k, v in report.items()}
     report.update(wall_s=round(result["wall_s"], 3), kernel_s=round(result["kernel_s"], 3),
                   output=result["path"], rrd=result["rrd"])
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
     else:
         print(f"{cfg.experiment.name}/{cfg.experiment.run}: {report['episodes']} episodes in "
               f"{result['wall_s']:.1f} s; last {report['final_window']} episodes: mean return "

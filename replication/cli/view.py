@@ -15,7 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..errors import UserError
+from ..errors import UserError, os_error_text
 
 DEFAULT_MAX_EPISODES = 1000
 
@@ -122,9 +122,16 @@ def resolve_range(spec: tuple[int | None, int | None], total: int, mcap: Path,
 def run(args) -> int:
 
     mcap = args.mcap
-    if not mcap.is_file():
-        raise UserError(f"{mcap}: no such file" if not mcap.exists() else f"{mcap}: not a file")
-    out = build(args)  # DatasetError (one line naming the file) -> exit 2 in cli.main
+    try:
+        if not mcap.is_file():
+            raise UserError(f"{mcap}: no such file" if not mcap.exists() else
+                            f"{mcap}: not a file")
+    except OSError as exc:  # a name too long, a path through a file
+        raise UserError(f"{mcap}: {exc.strerror or exc}") from None
+    try:
+        out = build(args)  # DatasetError (one line naming the file) -> exit 2 in cli.main
+    except OSError as exc:
+        raise UserError(f"cannot write the recording: {os_error_text(exc)}") from None
     return open_recording(out, args)
 
 

@@ -14,21 +14,49 @@ broadcast against each other.
 | σ² (δ² in text)  | ``noise``           | W (from dBm)    |
 | h_u, h_e         | ``channel_gain``    | linear          |
 | R_u, R_e, R_sec  | ``rate``, ``secrecy_rate`` | bit/s/Hz for log base 2 (D2) |
+
+**Same bits on every CPU.** numpy picks its ``log1p`` / ``power`` loops by the CPU's SIMD
+features (AVX-512 on one machine, AVX2 on another), and their last bits differ: the Sec. IV
+secrecy table had 560 of 11,025 entries differing by up to 1.8e-15 with AVX-512 disabled
+(``NPY_DISABLE_CPU_FEATURES=X86_V4``). The transcendental steps here therefore use Python's
+``math`` functions (the C library, one value at a time, over the distinct arguments only);
+``+ - * / sqrt`` are correctly rounded IEEE operations in every numpy loop.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+
+def _elementwise(fn, x):
+    """fn (a ``math`` function) on every element of x, evaluated once per distinct value;
+    an overflow gives inf (the table checks of :mod:`replication.model.mdp` refuse it)."""
+    def safe(v):
+        try:
+            return fn(v)
+        except OverflowError:
+            return math.inf
+        except ValueError:  # domain error, e.g. log1p(-2)
+            return math.nan
+
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        return np.float64(safe(float(a)))
+    uniq, inverse = np.unique(a, return_inverse=True)
+    vals = np.fromiter((safe(v) for v in uniq.tolist()), dtype=float, count=uniq.size)
+    return vals[inverse].reshape(a.shape)
 
 
 def db_to_linear(db):
     """Convert a power ratio from dB to linear scale: 10^(dB/10)."""
-    return 10.0 ** (np.asarray(db, dtype=float) / 10.0)
+    return _elementwise(lambda v: math.pow(10.0, v), np.asarray(db, dtype=float) / 10.0)
 
 
 def dbm_to_watt(dbm):
     """Convert a power from dBm to W: 10^((dBm - 30)/10)."""
-    return 10.0 ** ((np.asarray(dbm, dtype=float) - 30.0) / 10.0)
+    return _elementwise(lambda v: math.pow(10.0, v), (np.asarray(dbm, dtype=float) - 30.0) / 10.0)
 
 
 def distance_uav_gu(x, y, altitude):
@@ -54,7 +82,7 @@ def channel_gain(distance, beta0):
 def rate(gain, power, noise, log_base=2.0):
     """Eqs. (5)-(6): R = log(1 + P h / σ²) in the chosen log base (D2)."""
     snr = power * np.asarray(gain, dtype=float) / noise
-    return np.log1p(snr) / np.log(log_base)
+    return _elementwise(math.log1p, snr) / math.log(log_base)
 
 
 def secrecy_rate(rate_user, rate_eave):

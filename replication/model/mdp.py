@@ -28,12 +28,18 @@ other (D11).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import channel
 from ..config import RunConfig, ScenarioConfig
+from ..errors import ConfigError
+
+#: Rewards and secrecy rates are stored as float32; returns and Q values are float64 sums.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+RETURN_BOUND = 1e300  #: |Σ rewards| and |Q| must stay below this (far from float64 overflow)
 
 STATIC, LEFT, RIGHT, UP, DOWN = 0, 1, 2, 3, 4
 ACTION_NAMES = ("static", "left", "right", "up", "down")
@@ -121,21 +127,24 @@ class Tables:
 def build_tables(cfg: RunConfig) -> Tables:
     """Precompute the MDP of Sec. III for one configuration."""
     s = cfg.scenario
+    _check_radio(s)
     ug, eg = uav_grid(s), eave_grid(s)
     ux, uy = ug.xy(np.arange(ug.size))
     ex, ey = eg.xy(np.arange(eg.size))
-    secrecy = channel.secrecy_rate_at(ux[:, None], uy[:, None], ex[None, :], ey[None, :], s)
-    d_u = channel.distance_uav_gu(ux, uy, s.altitude_m)
-    fx, fy = s.landing_m
-    d_l = np.hypot(ux - fx, uy - fy)
+    with np.errstate(all="ignore"):  # non-finite entries are refused by check_tables
+        secrecy = channel.secrecy_rate_at(ux[:, None], uy[:, None], ex[None, :], ey[None, :], s)
+        d_u = channel.distance_uav_gu(ux, uy, s.altitude_m)
+        fx, fy = s.landing_m
+        d_l = np.hypot(ux - fx, uy - fy)
+        r_d = cfg.reward.zeta / d_u
     uav_next, uav_off = ug.next_table()
     eave_next, _ = eg.next_table()  # D8: a move off the eave area leaves the eave in place
-    return Tables(
+    tables = Tables(
         uav_next=uav_next,
         uav_off=uav_off,
         eave_next=eave_next,
         secrecy=np.ascontiguousarray(secrecy),
-        r_d=cfg.reward.zeta / d_u,
+        r_d=r_d,
         d_l=d_l,
         start=ug.index(*s.uav_start_m),
         landing=ug.index(*s.landing_m),
@@ -144,6 +153,55 @@ def build_tables(cfg: RunConfig) -> Tables:
         uav=ug,
         eave=eg,
     )
+    check_tables(cfg, tables)
+    return tables
+
+
+def _check_radio(s: ScenarioConfig) -> None:
+    """β0, P and σ² in linear units must be finite and positive (10^(dB/10) over/underflows)."""
+    for name, v in (("beta0_db", channel.db_to_linear(s.beta0_db)),
+                    ("tx_power_dbm", channel.dbm_to_watt(s.tx_power_dbm)),
+                    ("noise_dbm", channel.dbm_to_watt(s.noise_dbm))):
+        if not (np.isfinite(v) and v > 0):
+            raise ConfigError(f"scenario.{name}: {getattr(s, name)} gives a linear value "
+                              f"of {float(v)!r}, not a finite positive number")
+
+
+def check_tables(cfg: RunConfig, tables: Tables) -> None:
+    """Refuse (ConfigError naming the field) tables that are not finite, rewards that do not fit
+    the float32 step arrays, and returns or Q values that may not be representable: every
+    reward is bounded by |r_pen| + max ζ/d_u + η max d_l + max R_sec (or r_f), a return by N
+    times that, a Q value by max(|q0|, bound / (1 - γ))."""
+    s, r, lc = cfg.scenario, cfg.reward, cfg.learning
+    _check_radio(s)
+    with np.errstate(all="ignore"):
+        if not np.all(np.isfinite(tables.secrecy)):
+            culprit = "altitude_m" if s.altitude_m < 1e-3 else "tx_power_dbm"
+            raise ConfigError(f"scenario.{culprit}: the secrecy rate table (Eq. (7)) is not "
+                              f"finite (tx_power_dbm={s.tx_power_dbm}, noise_dbm={s.noise_dbm}, "
+                              f"beta0_db={s.beta0_db}, altitude_m={s.altitude_m})")
+        if not np.all(np.isfinite(tables.r_d)):
+            raise ConfigError(f"reward.zeta: ζ/d_u (Eq. (16)) is not finite (zeta={r.zeta}, "
+                              f"altitude_m={s.altitude_m})")
+        terms = {"scenario.tx_power_dbm": float(tables.secrecy.max()),
+                 "reward.zeta": float(np.abs(tables.r_d).max()),
+                 "reward.eta": r.eta * float(tables.d_l.max()),
+                 "reward.r_pen": abs(r.r_pen)}
+        per_step = max(sum(terms.values()), abs(r.r_f))
+        culprit = "reward.r_f" if abs(r.r_f) >= sum(terms.values()) else max(terms,
+                                                                             key=terms.get)
+        if not per_step <= FLOAT32_MAX:
+            raise ConfigError(f"{culprit}: a reward may reach {per_step:.3g}, beyond the "
+                              "float32 range of the stored step arrays")
+        bound = per_step * tables.n_slots
+        if not bound <= RETURN_BOUND:
+            raise ConfigError(f"{culprit}: an episode return may reach {bound:.3g} "
+                              f"({tables.n_slots} slots x {per_step:.3g}), beyond {RETURN_BOUND:g}")
+        q_bound = max(abs(lc.q0), bound / (1.0 - lc.gamma) if lc.gamma < 1 else math.inf)
+        if not q_bound <= RETURN_BOUND:
+            where = "learning.q0" if abs(lc.q0) > RETURN_BOUND else culprit
+            raise ConfigError(f"{where}: Q values may reach {q_bound:.3g}, beyond "
+                              f"{RETURN_BOUND:g}")
 
 
 def step_reward(tables: Tables, cfg: RunConfig, u_next: int, e_next: int, off: bool, t: int):

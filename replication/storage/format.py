@@ -11,7 +11,8 @@ from .. import __version__
 from ..errors import ConfigError
 
 FORMAT = "replication-run"
-FORMAT_VERSION = "1"
+#: 2: the config is also stored as the attachment ``config.json`` (CRC-covered); readers refuse 1.
+FORMAT_VERSION = "2"
 PROFILE = "replication"
 LIBRARY = f"replication-{__version__}"
 
@@ -28,6 +29,7 @@ CHUNK_BYTES = 1 << 20  #: MCAP chunk size
 COMPRESS_Q_BYTES = 8 << 20  #: larger Q attachments are stored zstd-compressed
 
 QTABLE_FINAL = "qtable/final"
+CONFIG_ATTACHMENT = "config.json"  #: the resolved config, byte-equal to the metadata copy
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 #: Columns of ``load_episodes`` (the /episode_summary fields, plus the index).

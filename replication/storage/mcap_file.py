@@ -8,8 +8,11 @@ file.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
+import json
 import os
+import stat
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
@@ -22,10 +25,40 @@ from mcap.records import Metadata
 from mcap.stream_reader import StreamReader
 
 from . import wire
-from ..errors import DatasetError
-from .format import FORMAT, MCAP_MAGIC
+from ..config import RunConfig
+from ..errors import ConfigError, DatasetError
+from .format import (CONFIG_ATTACHMENT, FORMAT, FORMAT_VERSION, MCAP_MAGIC, parse_log_steps)
 
 _FOOTER_LEN = 1 + 8 + 8 + 8 + 4
+#: Bounds on what a crafted file may make a reader allocate (a real run's summary section is a
+#: few hundred kB; its chunks are 1 MiB, :data:`.format.CHUNK_BYTES`).
+MAX_SUMMARY_BYTES = 64 << 20
+MAX_CHUNK_BYTES = 256 << 20  #: a chunk record, compressed or not
+MAX_RECORD_BYTES = 16 << 20  #: a metadata record or the config attachment
+CRC_BLOCK = 1 << 20  #: CRCs of file sections are computed block by block
+
+
+def _open_regular(p: Path):
+    """Open p for reading only if it is a regular file: a FIFO or device must not block (the
+    O_NONBLOCK open and the fstat after it close the race with a swap of the path)."""
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise DatasetError(f"{p}: no such file") from None
+    except OSError as exc:
+        raise DatasetError(f"{p}: cannot open ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise DatasetError(f"{p}: is a folder, not an MCAP file")
+    if not stat.S_ISREG(st.st_mode):
+        raise DatasetError(f"{p}: not a regular file (a FIFO, socket or device)")
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise DatasetError(f"{p}: cannot open ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise DatasetError(f"{p}: not a regular file (a FIFO, socket or device)")
+    return os.fdopen(fd, "rb")
 
 
 # --------------------------------------------------------------------------- opening
@@ -35,18 +68,11 @@ class RunFile:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         p = self.path
-        try:
-            self.f = open(p, "rb")
-        except FileNotFoundError:
-            raise DatasetError(f"{p}: no such file") from None
-        except IsADirectoryError:
-            raise DatasetError(f"{p}: is a folder, not an MCAP file") from None
-        except OSError as exc:
-            raise DatasetError(f"{p}: cannot open ({exc.strerror})") from None
+        self.f = _open_regular(p)
         try:
             self._check_frame()
             self.f.seek(0)
-            self.reader = SeekingReader(self.f)
+            self.reader = SeekingReader(self.f, record_size_limit=MAX_SUMMARY_BYTES)
             try:
                 self.summary = self.reader.get_summary()
                 self.header = self.reader.get_header()
@@ -58,10 +84,13 @@ class RunFile:
             self.meta = self.metadata("run")
             if self.meta is None or self.meta.get("format") != FORMAT:
                 raise self.error("not a replication run dataset (no 'run' metadata record)")
-            try:
-                self.n_slots = int(self.meta["n_slots"])
-            except (KeyError, ValueError):
-                raise self.error("'run' metadata has no valid n_slots") from None
+            version = self.meta.get("format_version")
+            if version != FORMAT_VERSION:
+                raise self.error(f"written in dataset format version {version!r}; this version "
+                                 f"of replication reads version {FORMAT_VERSION!r} only (run "
+                                 "it again to rewrite the dataset)")
+            self.config = self._verified_config()
+            self._check_meta()
         except BaseException:
             self.f.close()
             raise
@@ -72,10 +101,67 @@ class RunFile:
     def close(self) -> None:
         self.f.close()
 
+    def _verified_config(self) -> RunConfig:
+        """The stored config, checked against its CRC-covered copy (the ``config.json``
+        attachment: MCAP metadata records carry no CRC) and validated."""
+        text = self.meta.get("config")
+        if text is None:
+            raise self.error("'run' metadata has no config")
+        att = {a.name: a for a in self.summary.attachment_indexes}.get(CONFIG_ATTACHMENT)
+        if att is None:
+            raise self.error(f"no {CONFIG_ATTACHMENT} attachment (the CRC-covered copy of the "
+                             "config)")
+        copy = self.attachment(att, MAX_RECORD_BYTES)
+        if copy != text.encode():
+            raise self.error("the stored config differs from its CRC-covered copy "
+                             f"({CONFIG_ATTACHMENT}): the 'run' metadata record is corrupt")
+        try:
+            return RunConfig.from_dict(json.loads(copy))
+        except (ValueError, RecursionError, ConfigError) as exc:  # JSONDecodeError: ValueError
+            raise self.error(f"invalid stored config ({why(exc)})") from None
+
+    def _check_meta(self) -> None:
+        """n_slots, episodes and log_steps of the ``run`` record agree with the config."""
+        cfg, meta = self.config, self.meta
+        for key, want in (("n_slots", cfg.scenario.n_slots),
+                          ("episodes", cfg.learning.episodes),
+                          ("seed", cfg.experiment.seed)):
+            got = meta.get(key)
+            if got != str(want):
+                raise self.error(f"'run' metadata {key}={_short(got)} disagrees with the stored "
+                                 f"config ({want})")
+        self.n_slots = cfg.scenario.n_slots
+        self.episodes = cfg.learning.episodes
+        try:
+            self.log_every = parse_log_steps(meta.get("log_steps"))
+        except ConfigError:
+            raise self.error(f"invalid log_steps {_short(meta.get('log_steps'))} in the run "
+                             "metadata") from None
+
+    def attachment(self, idx, max_bytes: int) -> bytes:
+        """The data of one attachment (index from the summary), its record bounded by the file
+        and ``max_bytes`` and its CRC checked."""
+        name = _short(idx.name)
+        if not (0 < idx.length <= min(max_bytes, self.size - idx.offset)
+                and 0 <= idx.offset and idx.data_size <= idx.length):
+            raise self.error(f"attachment {name}: index out of bounds (offset {idx.offset}, "
+                             f"{idx.length} bytes) or larger than {max_bytes} bytes")
+        raw = os.pread(self.f.fileno(), idx.length, idx.offset)
+        if len(raw) != idx.length or raw[0] != 0x09 or len(raw) < 13:
+            raise self.error(f"corrupt attachment {name} (truncated)")
+        (stored,) = struct.unpack_from("<I", raw, len(raw) - 4)
+        if stored and zlib.crc32(memoryview(raw)[9:-4]) != stored:
+            raise self.error(f"corrupt attachment {name} (CRC mismatch)")
+        end = len(raw) - 4
+        (size,) = struct.unpack_from("<Q", raw, end - idx.data_size - 8)
+        if size != idx.data_size:
+            raise self.error(f"corrupt attachment {name} (data size)")
+        return raw[end - idx.data_size:end]
+
     def _check_frame(self) -> None:
         """Magic at both ends and a footer whose CRC covers the summary section."""
         f = self.f
-        size = f.seek(0, io.SEEK_END)
+        size = self.size = f.seek(0, io.SEEK_END)
         if size == 0:
             raise self.error("empty file")
         f.seek(0)
@@ -92,9 +178,18 @@ class RunFile:
         footer_pos = size - len(MCAP_MAGIC) - _FOOTER_LEN
         if length != 20 or summary_start > footer_pos:
             raise self.error("corrupt MCAP footer")
+        if summary_start and footer_pos - summary_start > MAX_SUMMARY_BYTES:
+            raise self.error(f"corrupt MCAP footer (a summary section of "
+                             f"{footer_pos - summary_start} bytes, more than "
+                             f"{MAX_SUMMARY_BYTES})")
         if crc and summary_start:
-            f.seek(summary_start)
-            c = zlib.crc32(f.read(footer_pos - summary_start))
+            c, pos = 0, summary_start
+            while pos < footer_pos:  # block by block: memory stays bounded
+                block = os.pread(f.fileno(), min(CRC_BLOCK, footer_pos - pos), pos)
+                if not block:
+                    raise self.error("truncated MCAP summary section")
+                c = zlib.crc32(block, c)
+                pos += len(block)
             c = zlib.crc32(tail[:_FOOTER_LEN - 4], c)
             if c != crc:
                 raise self.error("corrupt MCAP summary section (CRC mismatch)")
@@ -104,9 +199,13 @@ class RunFile:
         for idx in self.summary.metadata_indexes:
             if idx.name != name:
                 continue
-            self.f.seek(idx.offset)
+            if not (0 <= idx.offset and 0 < idx.length <= min(MAX_RECORD_BYTES,
+                                                               self.size - idx.offset)):
+                raise self.error(f"metadata index of '{name}' out of bounds")
+            raw = os.pread(self.f.fileno(), idx.length, idx.offset)
             try:
-                rec = next(StreamReader(self.f, skip_magic=True).records)
+                rec = next(StreamReader(io.BytesIO(raw), skip_magic=True,
+                                        record_size_limit=MAX_RECORD_BYTES).records)
             except Exception as exc:  # noqa: BLE001
                 raise self.error(f"corrupt metadata record '{name}' ({why(exc)})") from None
             if not isinstance(rec, Metadata):
@@ -138,6 +237,10 @@ class RunFile:
     def chunk_data(self, ci) -> np.ndarray:
         """The decompressed, CRC-checked records of one chunk, as uint8."""
         where = f"chunk at byte {ci.chunk_start_offset}"
+        if not (0 <= ci.chunk_start_offset and 0 < ci.chunk_length <= min(
+                MAX_CHUNK_BYTES, self.size - ci.chunk_start_offset)):
+            raise self.error(f"corrupt {where} (its index points outside the file or at more "
+                             f"than {MAX_CHUNK_BYTES} bytes)")
         # pread: thread-safe, chunks are read by a thread pool
         raw = os.pread(self.f.fileno(), ci.chunk_length, ci.chunk_start_offset)
         if len(raw) != ci.chunk_length or raw[0] != 0x06:
@@ -151,6 +254,9 @@ class RunFile:
                 raise ValueError("record length")
         except (struct.error, UnicodeDecodeError, ValueError):
             raise self.error(f"corrupt {where} (bad record header)") from None
+        if usize > MAX_CHUNK_BYTES:
+            raise self.error(f"corrupt {where} (uncompressed size {usize} bytes, more than "
+                             f"{MAX_CHUNK_BYTES})")
         if comp == "zstd":
             try:
                 data = zstandard.ZstdDecompressor().decompress(body, max_output_size=usize)
@@ -193,8 +299,13 @@ def open_run(path):
         run.close()
 
 
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def why(exc: BaseException) -> str:
-    msg = str(exc).splitlines()[0] if str(exc) else ""
+    msg = str(exc).splitlines()[0][:200] if str(exc) else ""
     return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
 

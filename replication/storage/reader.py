@@ -17,8 +17,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import struct
-import zlib
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -28,10 +26,8 @@ import zstandard
 
 from . import schema
 from ..config import RunConfig
-from ..errors import ConfigError
 from .format import (EVALUATION_COLUMNS, NS_PER_EPISODE, QTABLE_FINAL, STEP_ARRAYS,
-                     SUMMARY_COLUMNS, TOPIC_EPISODE, TOPIC_EVALUATION, TOPIC_SUMMARY,
-                     parse_log_steps)
+                     SUMMARY_COLUMNS, TOPIC_EPISODE, TOPIC_EVALUATION, TOPIC_SUMMARY)
 from .mcap_file import (RunFile, alloc, episode_list, map_chunks, open_run, run_decoder,
                         scalar_columns, why)
 
@@ -86,7 +82,7 @@ def load_steps(path: str | Path, episodes: slice | Iterable[int] | None = None) 
     """Per-slot arrays of the requested training episodes (default: every episode that has
     them), rows in the order requested. Raises DatasetError if one was logged without steps."""
     with open_run(path) as run:
-        n_total = int(run.meta.get("episodes", 0))
+        n_total = run.episodes
         logged_all = run.meta.get("log_steps") == "all"
         if episodes is None and not logged_all:
             k = _every(run)
@@ -97,11 +93,7 @@ def load_steps(path: str | Path, episodes: slice | Iterable[int] | None = None) 
 
 
 def _every(run: RunFile) -> int:
-    try:
-        return parse_log_steps(run.meta.get("log_steps", "all"))
-    except ConfigError:
-        raise run.error(f"invalid log_steps {run.meta.get('log_steps')!r} in the run "
-                        "metadata") from None
+    return run.log_every  # validated when the file was opened
 
 
 def _load_rollout_steps(run: RunFile, topic: str, sel: np.ndarray, n_total: int,
@@ -237,10 +229,7 @@ def load_evaluation_steps_many(path: str | Path, train_episodes: Iterable[int],
 def load_config(path: str | Path):
     """The resolved RunConfig stored in the run's metadata."""
     with open_run(path) as run:
-        try:
-            return RunConfig.from_dict(json.loads(run.meta["config"]))
-        except (KeyError, json.JSONDecodeError, ConfigError) as exc:
-            raise run.error(f"invalid stored config ({why(exc)})") from None
+        return run.config  # verified against its CRC-covered copy when the file was opened
 
 
 def _attachments(run: RunFile) -> dict[str, object]:
@@ -263,28 +252,35 @@ def load_qtable(path: str | Path, episode: int | None = None) -> np.ndarray:
     """The final Q-table, or the snapshot taken after ``episode`` training episodes."""
     with open_run(path) as run:
         names = _qtable_names(run)
-        if episode is not None and episode == int(run.meta.get("episodes", -1)):
+        if episode is not None and episode == run.episodes:
             episode = None
         if episode not in names:
             snaps = sorted(k for k in names if k is not None)
             raise run.error(f"no Q-table snapshot after {episode} episodes "
                             f"(snapshots: {snaps or 'none'}; the final one: episode=None)")
         idx = _attachments(run)[names[episode]]
-        run.f.seek(idx.offset)
-        raw = run.f.read(idx.length)
-        if len(raw) != idx.length or raw[0] != 0x09:
-            raise run.error(f"corrupt attachment {idx.name} (truncated)")
-        (stored,) = struct.unpack_from("<I", raw, len(raw) - 4)
-        if stored and zlib.crc32(memoryview(raw)[9:-4]) != stored:
-            raise run.error(f"corrupt attachment {idx.name} (CRC mismatch)")
-        end = len(raw) - 4
-        data = memoryview(raw)[end - idx.data_size:end]
+        cfg = run.config
+        shape = q_shape_of(cfg)
+        npy_bytes = 8 * int(np.prod(shape)) + 4096  # the array and a generous .npy header
+        data = run.attachment(idx, npy_bytes + 4096)
         try:
             if idx.name.endswith(".zst"):
-                data = zstandard.ZstdDecompressor().decompress(data)
-            return np.load(io.BytesIO(data), allow_pickle=False)
+                data = zstandard.ZstdDecompressor().decompress(data, max_output_size=npy_bytes)
+            q = np.load(io.BytesIO(data), allow_pickle=False)
         except Exception as exc:  # noqa: BLE001
             raise run.error(f"corrupt attachment {idx.name} ({why(exc)})") from None
+        if q.shape != shape or q.dtype != np.float64:
+            raise run.error(f"attachment {idx.name} holds a {q.dtype} array of shape "
+                            f"{q.shape}, not the run's Q-table {shape} float64")
+        return q
+
+
+def q_shape_of(cfg: RunConfig) -> tuple[int, int, int, int]:
+    """The Q-table shape of a config, without building the tables."""
+    from ..model.mdp import N_ACTIONS, eave_grid, uav_grid
+
+    t = cfg.scenario.n_slots - 1 if cfg.learning.time_aware else 1
+    return (t, uav_grid(cfg.scenario).size, eave_grid(cfg.scenario).size, N_ACTIONS)
 
 
 def run_info(path: str | Path) -> dict:

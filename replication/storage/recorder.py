@@ -12,7 +12,7 @@ import pandas as pd
 
 from . import schema, wire
 from .checkpoint import TrackedFile, save_checkpoint
-from .format import (CHUNK_BYTES, COMPRESS_Q_BYTES, LIBRARY, NS_PER_EPISODE, PROFILE, QTABLE_FINAL,
+from .format import (CHUNK_BYTES, CONFIG_ATTACHMENT, COMPRESS_Q_BYTES, LIBRARY, NS_PER_EPISODE, PROFILE, QTABLE_FINAL,
                      SEGMENT_EPISODES, SNAPSHOT_EPISODES, SUMMARY_BLOCK, TOPIC_EPISODE,
                      TOPIC_EVALUATION, TOPIC_SUMMARY, parse_log_steps, snapshot_name)
 from .mcap_writer import McapWriter
@@ -91,8 +91,10 @@ class Recorder:
                 TOPIC_EVALUATION, "protobuf", ids[schema.EVALUATION],
                 {**meta, "eval_paths": str(self.cfg.experiment.eval_paths)}),
         }
-        w.add_metadata("run", run_metadata(self.cfg, self.log_steps, self.segment,
-                                           self.snap_every))
+        meta = run_metadata(self.cfg, self.log_steps, self.segment, self.snap_every)
+        w.add_metadata("run", meta)
+        # metadata records carry no CRC; an attachment does: readers compare the two copies
+        w.add_attachment(0, 0, CONFIG_ATTACHMENT, "application/json", meta["config"].encode())
 
     def restore(self, ck: dict) -> TrainState:
         """Continue from a checkpoint validated by :func:`.checkpoint.load_checkpoint`."""

@@ -261,11 +261,21 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
     Returns (0, 0), or (error code, message index) on failure.
     """
     counts = np.zeros(N_STEP_ARRAYS, np.int64)
+    n_data = data.shape[0]
+    n_rows = ints.shape[0]
+    if want_steps and (out_int.shape[0] < 5 or out_int.shape[1] < n_rows
+                       or out_int.shape[2] < n_slots or out_float.shape[0] < 2
+                       or out_float.shape[1] < n_rows or out_float.shape[2] < 4 * n_slots):
+        return ERR_RECORD, 0
     for i in range(starts.shape[0]):
         r = rows[i]
         if r < 0:
             continue
+        if r >= n_rows or r >= bits.shape[0] or r >= has_steps.shape[0]:
+            return ERR_RECORD, i
         pos = starts[i]
+        if pos < 0 or lengths[i] < 0 or lengths[i] > n_data - pos:
+            return ERR_TRUNCATED, i
         end = pos + lengths[i]
         counts[:] = 0
         seen_arrays = False
@@ -282,7 +292,7 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
                         return pos, i
                     ints[r, field] = np.int64(v)
                 elif wt == WT_FIXED64:
-                    if pos + 8 > end:
+                    if end - pos < 8:
                         return ERR_TRUNCATED, i
                     bits[r, field] = _get_fixed64(data, pos)
                     pos += 8
@@ -294,10 +304,10 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
                     usize, pos = _get_varint(data, pos, end)
                     if pos < 0:
                         return pos, i
+                    if usize > np.uint64(end - pos):  # before any signed arithmetic
+                        return ERR_TRUNCATED, i
                     size = np.int64(usize)
                     stop = pos + size
-                    if stop > end:
-                        return ERR_TRUNCATED, i
                     c = counts[j]
                     while pos < stop:
                         if c >= n_slots:
@@ -330,9 +340,11 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
                     usize, pos = _get_varint(data, pos, end)
                     if pos < 0:
                         return pos, i
+                    if usize > np.uint64(end - pos):
+                        return ERR_TRUNCATED, i
                     size = np.int64(usize)
                     stop = pos + size
-                    if stop > end or size % 4 != 0:
+                    if size % 4 != 0:
                         return ERR_TRUNCATED, i
                     m = size // 4
                     if counts[j] + m > n_slots:
@@ -342,7 +354,7 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
                     counts[j] += m
                     pos = stop
                 elif wt == WT_FIXED32:
-                    if pos + 4 > end:
+                    if end - pos < 4:
                         return ERR_TRUNCATED, i
                     if counts[j] >= n_slots:
                         return ERR_LENGTH, i
@@ -360,18 +372,22 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
                     if pos < 0:
                         return pos, i
                 elif wt == WT_FIXED64:
+                    if end - pos < 8:
+                        return ERR_TRUNCATED, i
                     pos += 8
                 elif wt == WT_FIXED32:
+                    if end - pos < 4:
+                        return ERR_TRUNCATED, i
                     pos += 4
                 elif wt == WT_LEN:
                     usize, pos = _get_varint(data, pos, end)
                     if pos < 0:
                         return pos, i
+                    if usize > np.uint64(end - pos):  # a varint >= 2**63 must not turn negative
+                        return ERR_TRUNCATED, i
                     pos += np.int64(usize)
                 else:
                     return ERR_WIRE_TYPE, i
-                if pos > end:
-                    return ERR_TRUNCATED, i
         if not want_steps:
             has_steps[r] = seen_arrays
             continue
@@ -409,13 +425,15 @@ def scan_chunk(data, channel_id, starts, lengths, log_times):
         op = data[pos]
         length = np.int64(_get_fixed64(data, pos + 1))
         body = pos + 9
-        if length < 0 or body + length > n:
+        if length < 0 or length > n - body:  # a u64 >= 2**63 reads as negative here
             return ERR_RECORD
         if op == OP_MESSAGE:
             if length < 22:
                 return ERR_RECORD
             ch = np.int64(data[body]) | (np.int64(data[body + 1]) << 8)
             if ch == channel_id:
+                if k >= starts.shape[0] or k >= lengths.shape[0] or k >= log_times.shape[0]:
+                    return ERR_RECORD
                 starts[k] = body + 22
                 lengths[k] = length - 22
                 log_times[k] = np.int64(_get_fixed64(data, body + 6))

@@ -28,7 +28,9 @@ Metadata record ``run``: ``format``, ``format_version``, ``config`` (resolved Ru
 ``snapshot_every``, ``replication_version``, ``git_commit``, ``python``, ``numpy``, ``numba``,
 ``mcap``, ``protobuf``, ``zstandard``. Metadata record ``result`` (written last): ``episodes``,
 ``steps``, ``final_window``, ``mean_return``, ``landing_rate``, ``avg_secrecy_rate``,
-``mean_landing_slot`` (``repr`` of floats). Attachments: ``qtable/final.npy`` and snapshots
+``mean_landing_slot`` (``repr`` of floats). Attachments: ``config.json`` (written first, the
+same bytes as the metadata ``config``: an attachment carries a CRC, a metadata record does not,
+so readers verify the metadata copy against it; format version 2), ``qtable/final.npy`` and snapshots
 ``qtable/episode-<E:07d>.npy`` (Q after E episodes, every ``snapshot_every`` episodes; none for the
 time-aware Q); a Q-table larger than 8 MiB is stored zstd-compressed as ``*.npy.zst``.
 
@@ -75,7 +77,7 @@ from pathlib import Path
 
 from . import reader
 from ..config import RunConfig
-from ..errors import OutputExistsError, UserError
+from ..errors import OutputExistsError, UserError, os_error_text
 from ..learning.train import final_metrics, q_shape, train
 from ..model.mdp import build_tables
 from .atomic import check_writable
@@ -101,7 +103,17 @@ def lock_path(cfg: RunConfig, out_dir: str | Path) -> Path:
 
 def _check_output_folder(out_dir: Path, final: Path, part: Path) -> None:
     """Refuse, before any training, outputs that cannot be written: a folder that is a file or
-    cannot be created or written, a final path that is a folder, a name too long."""
+    cannot be created or written, a final path that is a folder, a name too long. Every
+    OSError becomes one line naming the path and the reason."""
+    try:
+        _check_output_folder_raw(out_dir, final, part)
+    except UserError:  # OutputExistsError is an OSError too
+        raise
+    except OSError as exc:
+        raise UserError(f"cannot write the run into {out_dir}: {os_error_text(exc)}") from None
+
+
+def _check_output_folder_raw(out_dir: Path, final: Path, part: Path) -> None:
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputExistsError(f"{out_dir} exists and is not a folder")
     for p in (final, final.with_suffix(".rrd")):
@@ -160,11 +172,18 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
             check_writable(rrd_path, force)
         out = _train_and_write(cfg, tables, log_steps, final, part, force, resume, progress)
         stale = final.with_suffix(".rrd")
-        if force and rrd_path is None and stale.exists():
-            stale.unlink()
-        if rrd_path is not None:
-            _recording(final, rrd_path, rrd_every)
-            out["rrd"] = str(rrd_path)
+        try:
+            if force and rrd_path is None and stale.exists():
+                stale.unlink()
+            if rrd_path is not None:
+                _recording(final, rrd_path, rrd_every)
+                out["rrd"] = str(rrd_path)
+        except UserError:  # OutputExistsError is an OSError too
+            raise
+        except OSError as exc:
+            raise UserError(f"cannot write the Rerun recording: {os_error_text(exc)}; the "
+                            f"dataset {final} is complete (add --resume to the same command "
+                            "to write only the recording)") from None
     out["wall_s"] = time.perf_counter() - t0
     return out
 
@@ -175,7 +194,12 @@ def _finish_recording(cfg, final: Path, rrd_path: Path, rrd_every, t0) -> dict:
     if stored != cfg:
         raise OutputExistsError(f"{final} already exists with another config (use --force to "
                                 "replace it)")
-    _recording(final, rrd_path, rrd_every)
+    try:
+        _recording(final, rrd_path, rrd_every)
+    except UserError:  # OutputExistsError is an OSError too
+        raise
+    except OSError as exc:
+        raise UserError(f"cannot write the Rerun recording: {os_error_text(exc)}") from None
     result = reader.run_info(final).get("result", {})
     return {**result, "kernel_s": 0.0, "encode_s": 0.0, "write_s": 0.0, "path": str(final),
             "rrd": str(rrd_path), "wall_s": time.perf_counter() - t0}
@@ -183,6 +207,17 @@ def _finish_recording(cfg, final: Path, rrd_path: Path, rrd_every, t0) -> dict:
 
 def _train_and_write(cfg, tables, log_steps, final: Path, part: Path, force: bool,
                      resume: bool, progress: bool) -> dict:
+    try:
+        return _train_and_write_raw(cfg, tables, log_steps, final, part, force, resume,
+                                    progress)
+    except UserError:  # OutputExistsError is an OSError too
+        raise
+    except OSError as exc:  # ENOSPC is DiskFull (a UserError) already
+        raise UserError(f"cannot write the run: {os_error_text(exc)}") from None
+
+
+def _train_and_write_raw(cfg, tables, log_steps, final: Path, part: Path, force: bool,
+                         resume: bool, progress: bool) -> dict:
     seg = segment_episodes(cfg, tables)
     ck = None
     if part.exists():
@@ -223,7 +258,11 @@ def _train_and_write(cfg, tables, log_steps, final: Path, part: Path, force: boo
         raise
     finally:
         f.close()
-    os.replace(part_mcap, final)
+    try:
+        os.replace(part_mcap, final)
+    except OSError as exc:  # e.g. a folder created at the final path during the training
+        raise UserError(f"cannot move the finished dataset to {final} "
+                        f"({exc.strerror or exc}); it is kept at {part_mcap}") from None
     shutil.rmtree(part, ignore_errors=True)
     return {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
             "write_s": rec.write_s, "path": str(final), "rrd": None}
