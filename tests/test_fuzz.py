@@ -144,7 +144,9 @@ def digest(path):
 def mutate(raw, ops):
     b = bytearray(raw)
     for op in ops:
-        kind, pos = op[0], op[1] % max(len(b), 1)
+        if not b:
+            break
+        kind, pos = op[0], op[1] % len(b)
         if kind == "flip":
             b[pos] ^= op[2] or 1
         elif kind == "truncate":

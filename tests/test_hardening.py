@@ -547,4 +547,6 @@ def test_cause11_secrecy_table_same_bits_on_every_simd_feature_set():
     assert proc.stdout.strip() == want
 
 
-HAND_CASES = (8 * 2 + 1 + 2) + 6 + 1 + 11 + 8 + 3 + 1 + 10 + 1 + 8 + 2 + 5 + 3
+#: hostile inputs in this file, by cause: 2: 8 payloads x 2 modes + 1 record + 2 files;
+#: 3: 7; 5: 13; 6: 12; 7: 12; 8: 8; 9: 7; 10: 2; 11: 1
+HAND_CASES = 19 + 7 + 13 + 12 + 12 + 8 + 7 + 2 + 1  # = 81
