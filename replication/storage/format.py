@@ -11,11 +11,10 @@ from .. import __version__
 from ..errors import ConfigError
 
 FORMAT = "replication-run"
-#: Version 2: no /episode message for an episode without step arrays (its summary is in
-#: /episode_summary), and ``eval_steps`` = none stores evaluations without step arrays.
-#: Version 1 files (an /episode message for every episode) are read as well.
+#: Version 2: the config is also stored as the attachment ``config.json`` (CRC-covered); no
+#: /episode message for an episode without step arrays (its summary is in /episode_summary);
+#: ``eval_steps`` = none stores evaluations without step arrays. Readers refuse version 1.
 FORMAT_VERSION = "2"
-READABLE_VERSIONS = ("1", "2")
 PROFILE = "replication"
 LIBRARY = f"replication-{__version__}"
 
@@ -32,6 +31,7 @@ CHUNK_BYTES = 1 << 20  #: MCAP chunk size
 COMPRESS_Q_BYTES = 8 << 20  #: larger Q attachments are stored zstd-compressed
 
 QTABLE_FINAL = "qtable/final"
+CONFIG_ATTACHMENT = "config.json"  #: the resolved config, byte-equal to the metadata copy
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 #: Columns of ``load_episodes`` (the /episode_summary fields, plus the index).
