@@ -39,7 +39,7 @@ bench: $(STAMP)
 
 lock: $(STAMP)
 	$(BIN)/python -m pip install --quiet uv
-	$(BIN)/uv pip compile pyproject.toml --extra test --extra gym --generate-hashes \
+	$(BIN)/uv pip compile pyproject.toml --extra test --extra gym --extra sweep --generate-hashes \
 	    --python-version 3.11 --python-platform x86_64-manylinux_2_28 --no-header --quiet \
 	    -o requirements.lock
 

@@ -29,7 +29,7 @@ def locked() -> dict[str, tuple[str, int]]:
 def declared() -> list[Requirement]:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     reqs = [Requirement(r) for r in project["dependencies"]]
-    for extra in ("test", "gym"):
+    for extra in ("test", "gym", "sweep"):
         reqs += [Requirement(r) for r in project["optional-dependencies"][extra]]
     return reqs
 

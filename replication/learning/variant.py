@@ -147,13 +147,13 @@ class Variant:
 
 
 #: The learner that solves problem (9): the objective itself as the reward (R_sec per slot,
-#: the landing slot included; no ζ/d_u, r_l, r_f or r_pen), (9b) as a feasibility mask,
-#: landing terminal, no bootstrap past slot N, the paper's time-free state, γ = 0.85 and the
-#: step size max(0.01, n^-1/2). Every other choice (ξ schedule, q0 = 0) is the paper's or
-#: neutral; the ablation measures each.
+#: the landing slot included; no ζ/d_u, r_l, r_f or r_pen), (9b) as a feasibility mask on the
+#: actions taken (the bootstrap max of Eq. (15) runs over every on-plane action), landing
+#: terminal, the paper's time-free state, γ = 0.85, the step size max(0.01, n^-1/2) and q0 = 0.
+#: The ξ schedule is the paper's Eq. (19). The ablation measures each choice.
 SOLVER = Variant(w_sec=1.0, c_rd=0.0, eta=0.0, r_pen=0.0, r_f=0.0, land_sec=True, mask=True,
-                 landing_mode=0, end_bootstrap=False, gamma=0.85, q0=0.0, alpha=0.01,
-                 alpha_mode=1, omega=0.5)
+                 mask_boot=False, landing_mode=0, end_bootstrap=True, gamma=0.85, q0=0.0,
+                 alpha=0.01, alpha_mode=1, omega=0.5)
 
 
 def train_variant(cfg: RunConfig, variant: Variant, episodes: int, seed: int,

@@ -27,8 +27,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from tqdm import tqdm
 
-from replication.storage import atomic_open
+from ..storage.atomic import atomic_open
 
 CACHE_FORMAT = 1
 #: Times a task may be running in a worker process that dies before it counts as failed
@@ -320,8 +321,6 @@ def run_tasks(fn: Callable[[dict], dict], tasks, *, scheduler: str | None = None
     cache = Path(cache_dir) if cache_dir is not None else None
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
-
-    from tqdm import tqdm
 
     bar = tqdm(total=len(first), desc=desc, unit="task", file=sys.stderr, dynamic_ncols=True,
                disable=not progress or (not sys.stderr.isatty()
