@@ -14,7 +14,10 @@ Two step counts:
 Early episodes explore (ξ near 1) and rarely land, so nearly every slot is a decision; late ones
 land early. The ratio is therefore taken on simulated slots per second for both, and the
 kernel's speed on exactly the twin's episodes is printed too. The last line is machine-readable:
-``kernel_steps_per_s=<float> python_steps_per_s=<float> ratio=<float>`` (simulated slots/s).
+``kernel_steps_per_s=<float> python_steps_per_s=<float> ratio=<float> solver_steps_per_s=<float>
+solver_vs_kernel=<float>`` (simulated slots/s). The learner that solves problem (9)
+(:data:`replication.learning.variant.SOLVER`, kernel :mod:`replication.learning.general`) is timed
+on the same episodes, in the same run, next to the paper's kernel.
 
 Usage: ``python benchmarks/bench_training.py [--episodes N] [--twin-episodes N] [--repeat R]``
 """
@@ -25,10 +28,15 @@ import argparse
 import os
 import time
 
+import numpy as np
+
 from replication.learning import kernel
 from replication.config import RunConfig
 from replication.model.mdp import build_tables
-from replication.learning.train import EpisodeChunk, initial_state, python_twin, run_chunk
+from replication.learning import general
+from replication.learning.train import EpisodeChunk, initial_state, run_chunk
+from replication.learning.twin import python_twin
+from replication.learning.variant import SOLVER, Variant
 
 KERNEL_TARGET = 30e6  # simulated slots / s
 RATIO_TARGET = 100.0
@@ -122,9 +130,42 @@ def main(argv=None) -> None:
     print(f"targets: kernel >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if kernel_sps >= KERNEL_TARGET else 'MISSED'}; ratio >= {RATIO_TARGET:.0f}x: "
           f"{'met' if ratio >= RATIO_TARGET else 'MISSED'}")
+    v_s, v_cpu = time_variant(cfg, tables, SOLVER, args.episodes, args.repeat)
+    solver_sps = k_slots / v_s
+    print(f"solver : {args.episodes} episodes of SOLVER (objective reward, mask, visit-count "
+          f"step) in {v_s:.3f} s: {solver_sps / 1e6:.2f} M slots/s wall, "
+          f"{k_slots / v_cpu / 1e6:.2f} M per CPU second; {solver_sps / kernel_sps:.2f}x the "
+          f"paper's kernel; target >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
+          f"{'met' if solver_sps >= KERNEL_TARGET else 'MISSED'}")
     print("summary (simulated slots per wall-clock second):")
     print(f"kernel_steps_per_s={kernel_sps:.1f} python_steps_per_s={python_sps:.1f} "
-          f"ratio={ratio:.2f}")
+          f"ratio={ratio:.2f} solver_steps_per_s={solver_sps:.1f} "
+          f"solver_vs_kernel={solver_sps / kernel_sps:.3f}")
+
+
+def time_variant(cfg, tables, variant: Variant, n_episodes: int, repeat: int):
+    """Best-of-``repeat`` (wall, CPU) seconds of the generalised kernel on ``n_episodes``."""
+    env = general.make_env(tables)
+    par = variant.params(cfg, n_episodes)
+    out = (np.zeros(CHUNK), np.zeros(CHUNK, np.bool_), np.zeros(CHUNK, np.int32))
+    q = np.zeros((1, tables.n_uav, tables.n_eave, 5))
+    nv = np.zeros(q.shape, np.int32)
+    general.train_variant_chunk(q, nv, env, par, np.random.default_rng(0), 1.0, 2, *out)  # jit
+    best = (float("inf"), float("inf"))
+    for _ in range(repeat):
+        q[:] = 0.0
+        nv[:] = 0
+        rng, xi, done = np.random.default_rng(0), cfg.learning.xi0, 0
+        wall = cpu = 0.0
+        while done < n_episodes:
+            n = min(CHUNK, n_episodes - done)
+            t0, c0 = time.perf_counter(), time.process_time()
+            xi = general.train_variant_chunk(q, nv, env, par, rng, xi, n, *out)
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            done += n
+        best = min(best, (wall, cpu))
+    return best
 
 
 if __name__ == "__main__":

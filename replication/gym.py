@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .config import RunConfig
+from .learning import general
 from .model.mdp import ACTION_NAMES, N_ACTIONS, Tables, build_tables, step_reward
 
 try:  # optional dependency
@@ -52,18 +53,24 @@ class SecureUAVEnv(_Base):
     quantity; score trajectories with :func:`replication.baselines.score`.
 
     ``info``: ``slot`` (1-based slot now occupied), ``secrecy_rate`` (R_sec there, Eq. (7)),
-    ``off_plane`` (whether the move was blocked), ``landed``.
+    ``off_plane`` (whether the move was blocked), ``landed``; with ``action_mask=True`` also
+    ``action_mask``, an int8 array of the 5 actions the way Gymnasium environments expose masks
+    (1 = allowed): moves that stay on the plane and keep the landing point reachable in the slots
+    left, constraint (9b) as feasibility (:func:`replication.learning.general.allowed_actions`).
+    It uses only the grid, the landing point and the slot count; the learner of the ablation
+    that solves problem (9) acts under it.
 
     Args:
         config: run configuration (scenario and reward; default :class:`RunConfig()`).
         time_in_obs: include the slot in the observation (see above).
         render_mode: ``None`` or ``"ansi"`` (a text picture of the plane).
+        action_mask: add ``info["action_mask"]`` (opt-in, see above).
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
 
     def __init__(self, config: RunConfig | None = None, time_in_obs: bool | None = None,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, action_mask: bool = False):
         if gymnasium is None:
             raise ImportError("SecureUAVEnv needs gymnasium: pip install 'replication[gym]'")
         self.config = config or RunConfig()
@@ -73,6 +80,8 @@ class SecureUAVEnv(_Base):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         self.render_mode = render_mode
+        self.action_mask = bool(action_mask)
+        self._env = general.make_env(self.tables) if self.action_mask else None
         t = self.tables
         dims = [t.n_uav, t.n_eave] + ([t.n_slots] if self.time_in_obs else [])
         self.observation_space = spaces.MultiDiscrete(dims)
@@ -89,8 +98,15 @@ class SecureUAVEnv(_Base):
         return np.array(state, dtype=np.int64)
 
     def _info(self, off: bool = False, landed: bool = False) -> dict[str, Any]:
-        return {"slot": self._slot + 1, "off_plane": bool(off), "landed": bool(landed),
+        info = {"slot": self._slot + 1, "off_plane": bool(off), "landed": bool(landed),
                 "secrecy_rate": float(self.tables.secrecy[self._uav, self._eave])}
+        if self.action_mask:
+            if landed or self._slot >= self.tables.n_slots - 1:
+                mask = np.zeros(N_ACTIONS, np.int8)  # no decision left
+            else:
+                mask = general.allowed_actions(self._env, self._slot)[self._uav].astype(np.int8)
+            info["action_mask"] = mask
+        return info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``options={"eave_path": path}`` fixes the eave's walk: an (N,)

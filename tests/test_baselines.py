@@ -346,8 +346,19 @@ def test_cli_compare_json(capsys):
                  "--json", "--no-progress"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [r["policy"] for r in rows] == list(C.BASELINES) + ["q_learning"]
-    assert set(rows[0]) == {"policy", "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
-                            "mean_landing_slot"}
+    assert set(rows[0]) == {"policy", "exact_avg_secrecy_rate", "exact_landing_rate",
+                            "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
+                            "mean_landing_slot", "gap_closed", "n_seeds", "n_paths"}
+
+
+def test_cli_compare_json_default_learners_include_the_solver(capsys):
+    assert main(["compare", "--paths", "20", "--episodes", "20000", "--json",
+                 "--no-progress"]) == 0
+    rows = {r["policy"]: r for r in json.loads(capsys.readouterr().out)}
+    assert {"q_learning", "q_solver"} <= set(rows)
+    solver = rows["q_solver"]
+    assert solver["exact_landing_rate"] == pytest.approx(1.0, abs=1e-9)
+    assert solver["landing_rate"] == 1.0 and solver["gap_closed"] is not None
 
 
 def test_cli_compare_table(capsys):

@@ -189,3 +189,25 @@ def test_step_after_end_and_invalid_action_raise():
     env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(7)
+
+
+def test_action_mask_is_opt_in_and_keeps_every_flight_feasible():
+    """info["action_mask"] (opt-in): a random agent that only takes allowed actions always
+    lands by slot N; without the option there is no mask."""
+    cfg = RunConfig()
+    assert "action_mask" not in SecureUAVEnv(cfg).reset(seed=0)[1]
+    env = SecureUAVEnv(cfg, action_mask=True)
+    rng = np.random.default_rng(0)
+    for ep in range(20):
+        obs, info = env.reset(seed=ep)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            mask = info["action_mask"]
+            assert mask.dtype == np.int8 and mask.shape == (5,) and mask.any()
+            obs, _, terminated, truncated, info = env.step(int(rng.choice(np.flatnonzero(mask))))
+        assert terminated and info["landed"], ep
+        assert not info["action_mask"].any()
+
+
+def test_action_mask_env_passes_check_env():
+    check_env(SecureUAVEnv(action_mask=True), skip_render_check=True)

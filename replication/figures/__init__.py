@@ -11,13 +11,15 @@ training, no file reading); the notebooks load data, call one and :func:`save` i
 | ``trajectories_figure``  | :mod:`.comparison` | optimal and learned flights on one eave path |
 | ``secrecy_maps``         | :mod:`.comparison` | R_sec over the plane, and its expectation |
 | ``comparison_bars``      | :mod:`.comparison` | the comparison table with intervals |
+| ``sample_efficiency``    | :mod:`.ablation` | exact greedy rate vs training episodes |
 """
 
+from .ablation import sample_efficiency
 from .common import save
 from .comparison import comparison_bars, secrecy_maps, trajectories_figure
 from .paper import (calibration_heatmap, fig2_paths, fig2_trajectory, fig3_episode_rewards,
                     fig4_secrecy_rate)
 
 __all__ = ["calibration_heatmap", "comparison_bars", "fig2_paths", "fig2_trajectory",
-           "fig3_episode_rewards", "fig4_secrecy_rate", "save", "secrecy_maps",
+           "fig3_episode_rewards", "fig4_secrecy_rate", "sample_efficiency", "save", "secrecy_maps",
            "trajectories_figure"]

@@ -20,8 +20,10 @@ import numpy as np
 
 from ..config import RunConfig
 from ..errors import ConfigError
+from ..model import optimum
 from ..model.mdp import build_tables
 from .train import rollout, train
+from .variant import SOLVER, Variant, greedy_policy, train_variant
 
 
 @dataclass(frozen=True)
@@ -34,9 +36,13 @@ class Learner:
     secrecy_weight: float | None = 1.0
     """Weight w of R_sec in Eq. (17), realised by :func:`secrecy_weighted`; ``None``: the
     config-dependent :func:`matched_secrecy_weight`."""
+    variant: Variant | None = None
+    """A learner of the generalised kernel (:mod:`.variant`) instead of Algorithm 1 as printed;
+    ``time_aware`` and ``secrecy_weight`` are then ignored."""
 
 
 LEARNERS: dict[str, Learner] = {
+    "q_solver": Learner("q_solver", variant=SOLVER),
     "q_learning": Learner("q_learning"),
     "q_time_aware": Learner("q_time_aware", time_aware=True),
     "q_secrecy_weighted": Learner("q_secrecy_weighted", secrecy_weight=None),
@@ -92,15 +98,30 @@ def learner_config(cfg: RunConfig, learner: Learner, episodes: int | None = None
 
 def train_learner(cfg: RunConfig, learner: Learner, episodes: int | None = None,
                   seed: int | None = None, progress: bool = False) -> np.ndarray:
-    """Train one run of ``learner`` (:func:`replication.learning.train.train`); returns its Q-table,
-    (1, U, E, 5) or (N-1, U, E, 5) when time-aware."""
+    """Train one run of ``learner`` (:func:`replication.learning.train.train`, or
+    :func:`.variant.train_variant`); returns its Q-table, (1, U, E, 5) or (N-1, U, E, 5)."""
+    if learner.variant is not None:
+        return train_variant(cfg, learner.variant,
+                             cfg.learning.episodes if episodes is None else int(episodes),
+                             cfg.experiment.seed if seed is None else int(seed))
     return train(learner_config(cfg, learner, episodes, seed), progress=progress,
                  keep_summary=False).q
 
 
+def learner_policy(cfg: RunConfig, learner: Learner, q: np.ndarray) -> np.ndarray:
+    """The greedy action table of a trained Q (Eq. (14), ties to the lowest index, D12; the
+    masked argmax per slot for a learner that acts under the feasibility mask)."""
+    if learner.variant is not None:
+        return greedy_policy(q, learner.variant, build_tables(cfg))
+    return optimum.greedy_policy(q)
+
+
 def learner_trajectories(cfg: RunConfig, learner: Learner, q: np.ndarray,
                          eave_paths: np.ndarray) -> np.ndarray:
-    """(P, N) greedy trajectories (Eq. (14), ties per D12) of a trained Q-table along eave
-    paths (P, N), by :func:`replication.learning.train.rollout`."""
+    """(P, N) greedy trajectories of a trained Q-table along eave paths (P, N), by
+    :func:`replication.learning.train.rollout` (or the masked greedy policy's rollout)."""
+    if learner.variant is not None:
+        tables = build_tables(cfg)
+        return optimum.rollout_policy(tables, learner_policy(cfg, learner, q), eave_paths)
     lc = learner_config(cfg, learner)
     return rollout(lc, build_tables(lc), q, eave_paths).uav.astype(np.int64)

@@ -28,7 +28,8 @@ import pandas as pd
 
 from ..config import RunConfig
 from ..errors import ConfigError
-from ..learning.learners import LEARNERS, Learner, learner_trajectories, train_learner
+from ..learning.learners import (LEARNERS, Learner, learner_policy, learner_trajectories,
+                                 train_learner)
 from ..model import optimum as B
 from ..model.mdp import Tables, build_tables, sample_eave_paths
 from .metrics import bootstrap_ci
@@ -174,7 +175,7 @@ def run_comparison(cfg: RunConfig, n_paths: int = 1000, seed: int = 0,
         if qs is None:
             qs = [train_learner(cfg, lr, episodes, s, progress=progress) for s in seed_list]
         trajectories[lr.name] = np.stack([learner_trajectories(cfg, lr, q, paths) for q in qs])
-        exact[lr.name] = [B.policy_expectation(tables, B.greedy_policy(q)) for q in qs]
+        exact[lr.name] = [B.policy_expectation(tables, learner_policy(cfg, lr, q)) for q in qs]
         timings[lr.name] = time.perf_counter() - t0
     scores = {name: [B.score(tables, tr, paths) for tr in trs]
               for name, trs in trajectories.items()}

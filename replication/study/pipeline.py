@@ -29,7 +29,7 @@ from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 from nbconvert import HTMLExporter
 
-from . import calibration
+from . import ablation, calibration
 from .. import experiments
 from ..errors import DatasetError, PipelineError
 from ..storage.atomic import atomic_open, digest, is_current, mark_current
@@ -41,6 +41,7 @@ from .runs import ROOT, run_path
 from .stored_comparison import build_comparison
 
 NOTEBOOKS = ("calibration", "fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate",
+             "ablation",
              "comparison", "report")
 TRAINING = ("fig2", "fig3_fig4", "extensions")
 
@@ -164,6 +165,7 @@ def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
     for name in TRAINING:
         step(name, ensure_training, name, data, quick, jobs)
     step("comparison", ensure_comparison, data, quick, jobs)
+    step("ablation", ablation.build, data, quick, jobs)
     if notebooks:
         step("notebooks", execute_notebooks, data, out, quick, NOTEBOOKS, jobs)
     path = write_report(data, out, quick)

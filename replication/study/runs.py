@@ -178,3 +178,17 @@ def comparison_example(ctx: Context) -> dict:
     cfg = RunConfig()
     return {"tables": build_tables(cfg), "scenario": cfg.scenario, "eave_path": z["eave_path"],
             "trajectories": dict(zip(z["names"].tolist(), z["trajectories"]))}
+
+
+def ablation_tables(ctx: Context) -> dict:
+    """The ablation (``<data>/ablation/``, see :mod:`replication.study.ablation`): ``table``
+    (one row per ablation row), ``per_seed``, ``curve`` (sample efficiency), ``references``."""
+    import json
+
+    d = ctx.data / "ablation"
+    p = d / "table.csv"
+    if not p.exists():
+        raise MissingDataError(f"ablation table {p} is missing: run `{ctx.make_target}`")
+    return {"table": pd.read_csv(p), "per_seed": pd.read_csv(d / "per_seed.csv"),
+            "curve": pd.read_csv(d / "sample_efficiency.csv"),
+            "references": json.loads((d / "references.json").read_text())}

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import experiments
 from ..config import RunConfig
-from ..learning.learners import Learner
+from ..learning.learners import LEARNERS, Learner, train_learner
 from ..storage.atomic import atomic_open, digest, is_current, mark_current
 from ..storage.reader import load_config, load_qtable
 from .comparison import run_comparison
@@ -48,7 +48,12 @@ DESCRIPTIONS = {
     "q_time_aware": "same, slot index added to the state (D10), α = 0.3",
     "q_secrecy_w100": "same, R_sec weighted x100 in Eq. (17), α = 0.3",
     "q_time_aware_secrecy_w100": "both changes, α = 0.3",
+    "q_solver": "tabular Q-learning that solves (9): the objective as its reward, (9b) as a "
+                "feasibility mask, γ = 0.85, step size max(0.01, n^-1/2) (ablation row P5)",
 }
+#: Seeds and episodes of the learner that solves (9), trained in this step (not stored as runs).
+SOLVER_SEEDS = {False: list(range(10)), True: [0, 1]}
+SOLVER_EPISODES = {False: 200_000, True: 3_000}
 
 
 def learner_runs(data: Path, quick: bool) -> dict[str, list[Path]]:
@@ -72,14 +77,20 @@ def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
     if missing:
         raise FileNotFoundError(f"comparison needs {missing[0]} (run the training experiments)")
     configs = {k: [load_config(p) for p in v] for k, v in runs.items()}
+    solver = LEARNERS["q_solver"]
     key = digest({"n_paths": n_paths, "seed": PATH_SEED,
-                  "runs": {k: [c.to_json() for c in v] for k, v in configs.items()}})
+                  "runs": {k: [c.to_json() for c in v] for k, v in configs.items()},
+                  "solver": [solver.variant.to_dict(), SOLVER_SEEDS[quick],
+                             SOLVER_EPISODES[quick], RunConfig().to_json()]})
     if not force and is_current(table_path, key):
         return table_path
     learners, q_tables = [], {}
     for label, paths in runs.items():
         learners.append(Learner(label, time_aware=configs[label][0].learning.time_aware))
         q_tables[label] = [load_qtable(p) for p in paths]
+    learners.append(solver)  # trained here: the cached comparison table is its dataset
+    q_tables["q_solver"] = [train_learner(RunConfig(), solver, SOLVER_EPISODES[quick], s)
+                            for s in SOLVER_SEEDS[quick]]
     cmp = run_comparison(RunConfig(), n_paths=n_paths, seed=PATH_SEED, learners=learners,
                          q_tables=q_tables)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,42 @@
+"""Figures of the ablation (ours): the exact greedy rate against the training budget."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from ..study.metrics import bootstrap_band
+
+_COLORS = ("tab:red", "tab:orange", "tab:blue", "tab:purple", "tab:brown")
+
+
+def sample_efficiency(curve: pd.DataFrame, refs: dict, labels: dict | None = None):
+    """Exact E[Eq. (8)] of the greedy policy vs training episodes (log axis), mean over seeds
+    with a 95 % bootstrap band over seeds, one line per learner; horizontal references: the
+    exact online optimum and straight line, and the clairvoyant bound (sampled).
+
+    ``curve``: columns row, episodes, seed, avg_secrecy_rate; ``refs``: straight_line,
+    online_optimum, clairvoyant_optimum."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.6))
+    for color, (row, g) in zip(_COLORS, curve.groupby("row", sort=False)):
+        m = g.pivot(index="seed", columns="episodes", values="avg_secrecy_rate")
+        mean, lo, hi = bootstrap_band(m.to_numpy())
+        xs = m.columns.to_numpy()
+        name = (labels or {}).get(row, row)
+        ax.plot(xs, mean, marker="o", ms=3.5, color=color, lw=1.4,
+                label=f"{name} ({len(m)} seed{'' if len(m) == 1 else 's'})")
+        ax.fill_between(xs, lo, hi, color=color, alpha=0.2, lw=0)
+    styles = {"clairvoyant_optimum": ("clairvoyant bound (knows the eave path; sampled)", ":"),
+              "online_optimum": ("online optimum of (9), exact", "--"),
+              "straight_line": ("straight line, exact", "-.")}
+    for key, (text, ls) in styles.items():
+        ax.axhline(refs[key], color="k", ls=ls, lw=1.0, label=text)
+    ax.set_xscale("log")
+    ax.set_xlabel("training episodes (each budget its own run; ξ per Eq. (19) over the budget)")
+    ax.set_ylabel("exact E[Eq. (8)] of the greedy policy [bit/s/Hz]")
+    ax.set_title("Sample efficiency; bands: 95 % bootstrap over seeds", fontsize=10)
+    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return fig

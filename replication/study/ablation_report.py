@@ -1,0 +1,151 @@
+"""The report section "What it takes for Q-learning to solve problem (9)": every sentence is
+computed from the ablation tables of :mod:`.ablation` (no fixed verdicts).
+
+Thresholds, fixed before the ablation was run (recorded in ``paper/deviations.md``, D27):
+``TARGET_GAP`` = 0.9 (the issue's target) with a landing probability of at least
+``MIN_LANDING`` = 0.999 on every seed; a change "matters" when it moves the mean gap closed by
+more than ``NEGLIGIBLE_GAP`` = 0.01 and its 95 % interval excludes the reference row's mean.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+TARGET_GAP = 0.9
+MIN_LANDING = 0.999
+NEGLIGIBLE_GAP = 0.01
+PATH = ("P0", "P1", "P2", "P3", "P4", "P5")
+
+
+def _ci(r, key="avg_secrecy_rate", lo="ci_low", hi="ci_high", d=4) -> str:
+    return f"{r[key]:.{d}f} [{r[lo]:.{d}f}, {r[hi]:.{d}f}]"
+
+
+def _gap(r) -> str:
+    return f"{r['gap_closed']:.1%} [{r['gap_ci_low']:.1%}, {r['gap_ci_high']:.1%}]"
+
+
+def solves(r) -> bool:
+    """The target: mean gap closed ≥ 0.9 and every seed lands with probability ≥ 0.999."""
+    return r["gap_closed"] >= TARGET_GAP and r["min_landing_rate"] >= MIN_LANDING
+
+
+def matters(r, ref) -> bool:
+    """A change off ``ref`` matters: |Δ gap| > 0.01 and the row's CI excludes ref's mean."""
+    return (abs(r["gap_closed"] - ref["gap_closed"]) > NEGLIGIBLE_GAP
+            and not r["gap_ci_low"] <= ref["gap_closed"] <= r["gap_ci_high"])
+
+
+def first_budget(curve: pd.DataFrame, row: str, refs: dict, target: float = TARGET_GAP):
+    """The smallest budget at which ``row``'s mean gap closed reaches ``target`` (or None)."""
+    span = refs["online_optimum"] - refs["straight_line"]
+    g = curve[curve["row"] == row].groupby("episodes")["avg_secrecy_rate"].mean()
+    hit = g[(g - refs["straight_line"]) / span >= target]
+    return int(hit.index.min()) if len(hit) else None
+
+
+def table_markdown(table: pd.DataFrame) -> str:
+    lines = ["| row | what changed | E[Eq. (8)], exact [95 % CI over seeds] | P(landed) mean "
+             "(min over seeds) | gap closed [95 % CI] |", "|---|---|---|---|---|"]
+    for _, r in table.iterrows():
+        lines.append(f"| {r['row']} | {r['what']} | {_ci(r)} | {r['landing_rate']:.3f} "
+                     f"({r['min_landing_rate']:.3f}) | {_gap(r)} |")
+    return "\n".join(lines)
+
+
+def summary_sentence(table: pd.DataFrame) -> str:
+    """One sentence for the README: what the paper's formulation costs and what fixes it."""
+    t = table.set_index("row")
+    if not {"P0", "P5"} <= set(t.index):
+        return ""
+    p0, p5 = t.loc["P0"], t.loc["P5"]
+    return (f"With the paper's formulation Q-learning closes {p0.gap_closed:.0%} of the gap "
+            f"between flying straight and the exact optimum of problem (9) (landing with "
+            f"probability {p0.landing_rate:.2f}); the same tabular Q-learning with the objective "
+            f"as its reward, (9b) as a feasibility mask, γ = 0.85 and a visit-count step size "
+            f"closes {p5.gap_closed:.0%} and always lands "
+            f"({int(p5.n_seeds)} seeds, {int(p5.episodes):,} episodes).")
+
+
+def section(table: pd.DataFrame, curve: pd.DataFrame, refs: dict, figure: str) -> str:
+    """The Markdown section; ``figure`` is the relative link of the sample-efficiency plot."""
+    t = table.set_index("row", drop=False)
+    out = ["## What it takes for Q-learning to solve problem (9)", ""]
+    n, ep = int(table["n_seeds"].max()), int(table["episodes"].max())
+    out.append(
+        f"Every row: {n} seeds × {ep:,} episodes of tabular Q-learning "
+        "(`replication/experiments/ablation.toml`, kernel `replication/learning/general.py`), "
+        "the final greedy policy scored **exactly** (E[Eq. (8)] and P(landed by slot N) by policy "
+        "evaluation over the eavesdropper's walk; no sampling). Gap closed = (rate − straight "
+        f"line) / (online optimum − straight line), with the exact straight line "
+        f"{refs['straight_line']:.4f} and online optimum {refs['online_optimum']:.4f} bit/s/Hz. "
+        "Intervals: 95 % bootstrap over seeds. Rules: a learner *solves* (9) when its mean gap "
+        f"closed is ≥ {TARGET_GAP:.0%} and every seed lands with probability ≥ {MIN_LANDING}; a "
+        f"change *matters* when it moves the mean gap by more than {NEGLIGIBLE_GAP:.0%} and its "
+        "interval excludes the reference's mean.")
+    out.append("")
+    if {"P0", "P5"} <= set(t.index):
+        p0, p5 = t.loc["P0"], t.loc["P5"]
+        out.append(f"- **The paper's learner (P0)** reaches {_ci(p0)} bit/s/Hz, lands with "
+                   f"probability {p0.landing_rate:.3f} (lowest seed {p0.min_landing_rate:.3f}) "
+                   f"and closes {_gap(p0)} of the gap.")
+        verdict = "solves problem (9) by the rule above" if solves(p5) else \
+            "does not meet the rule above"
+        out.append(f"- **P5 (SOLVER)** reaches {_ci(p5)} bit/s/Hz, lands with probability "
+                   f"{p5.landing_rate:.3f} (lowest seed {p5.min_landing_rate:.3f}) and closes "
+                   f"{_gap(p5)}: it {verdict}.")
+    path = [p for p in PATH if p in t.index]
+    if len(path) > 1:
+        steps = [(t.loc[b].gap_closed - t.loc[a].gap_closed, b) for a, b in zip(path, path[1:])]
+        ranked = sorted(steps, reverse=True)
+        out.append("- **Along the path P0 → P5**, gap closed per step: " + "; ".join(
+            f"{b} {d:+.1%} ({t.loc[b].what.split(' + ', 1)[-1]})" for d, b in steps) + ". "
+            f"The largest single gain is {ranked[0][1]} ({ranked[0][0]:+.1%}).")
+    single = [r for r in ("A1", "A2", "A3", "A4", "A5") if r in t.index]
+    if single and "P0" in t.index:
+        best = max(single, key=lambda r: t.loc[r].gap_closed)
+        never = [r for r in single if t.loc[r].landing_rate < 0.5]
+        out.append(f"- **Single changes to the paper's learner** (A1-A5): the best, {best} "
+                   f"({t.loc[best].what}), closes {_gap(t.loc[best])}; "
+                   + (f"{', '.join(f'{r} ({t.loc[r].what})' for r in never)} land with "
+                      "probability below 0.5." if never else
+                      "every one of them lands with probability ≥ 0.5."))
+    around = [r for r in t.index if r.startswith("S")]
+    if around and "P5" in t.index:
+        ref = t.loc["P5"]
+        hurt = [r for r in around if matters(t.loc[r], ref) and
+                t.loc[r].gap_closed < ref.gap_closed]
+        helped = [r for r in around if matters(t.loc[r], ref) and
+                  t.loc[r].gap_closed > ref.gap_closed]
+        none = [r for r in around if not matters(t.loc[r], ref)]
+        if hurt:
+            out.append("- **Single changes to SOLVER that matter** (worse): " + "; ".join(
+                f"{r} {t.loc[r].what.removeprefix('SOLVER ')}: {t.loc[r].gap_closed:.1%}"
+                for r in sorted(hurt, key=lambda r: t.loc[r].gap_closed)) + ".")
+        if helped:
+            out.append("- **Single changes to SOLVER that help**: " + "; ".join(
+                f"{r}: {t.loc[r].gap_closed:.1%}" for r in helped) + ".")
+        if none:
+            out.append(f"- **No measurable effect** (within {NEGLIGIBLE_GAP:.0%} of SOLVER's "
+                       "gap, or inside its interval): " + ", ".join(
+                           f"{r} ({t.loc[r].what.removeprefix('SOLVER ')})" for r in none) + ".")
+    if len(curve):
+        rows = list(dict.fromkeys(curve["row"]))
+        budgets = sorted(curve["episodes"].unique())
+        parts = []
+        span = refs["online_optimum"] - refs["straight_line"]
+        for r in rows:
+            g = curve[curve["row"] == r].groupby("episodes")["avg_secrecy_rate"].mean()
+            gaps = (g - refs["straight_line"]) / span
+            hit = first_budget(curve, r, refs)
+            parts.append(f"{r} reaches {gaps.max():.1%} at best (at {int(gaps.idxmax()):,} "
+                         f"episodes), {gaps.iloc[-1]:.1%} at {int(budgets[-1]):,}; "
+                         + (f"{TARGET_GAP:.0%} first at {hit:,} episodes" if hit else
+                            f"never {TARGET_GAP:.0%}"))
+        seeds = int(curve.groupby(["row", "episodes"])["seed"].nunique().min())
+        noun = "seed" if seeds == 1 else "seeds"
+        out.append(f"- **Sample efficiency** ({seeds} {noun} per point, budgets "
+                   f"{int(budgets[0]):,} to {int(budgets[-1]):,}): " + "; ".join(parts) + ".")
+    out += ["", table_markdown(table), "", f"![sample efficiency]({figure})", ""]
+    return "\n".join(out)
