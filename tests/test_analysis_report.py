@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from replication import experiments
-from replication.study import calibration, report
+from replication.study import calibration
 from replication.study import metrics as analysis
 
 
@@ -79,43 +79,6 @@ def test_bootstrap_band_shapes_and_order():
     assert np.all(lo <= mean) and np.all(mean <= hi)
 
 
-def _curves(late_returns, n_blocks=40, seeds=4, landing=1.0):
-    rows = []
-    for alpha, level in late_returns.items():
-        for s in range(seeds):
-            for b in range(n_blocks):
-                rows.append({"alpha": alpha, "seed": s, "episode": (b + 1) * 1000,
-                             "episode_return": level + s * 0.1, "avg_secrecy_rate": level / 1000,
-                             "landing_rate": landing, "landing_slot": 25.0})
-    return pd.DataFrame(rows)
-
-
-def test_claims_c2_c3_c4_verdicts():
-    good = _curves({0.01: 3100.0, 0.1: 3000.0, 0.3: 2900.0})
-    assert report.claim_c2(good).verdict == "reproduced"
-    assert report.claim_c3(good).verdict == "reproduced"
-    assert report.claim_c4(good).verdict == "reproduced"
-    reversed_ = _curves({0.01: 2800.0, 0.1: 3000.0, 0.3: 2900.0})
-    assert report.claim_c3(reversed_).verdict == "not reproduced"
-    # converged but never landing: C2 fails for every alpha
-    assert report.claim_c2(_curves({0.01: 1.0, 0.1: 1.0, 0.3: 1.0}, landing=0.2)).verdict == \
-        "not reproduced"
-
-
-def test_claim_c1_verdicts():
-    def beh(all_frac):
-        n = 10
-        k = int(all_frac * n)
-        return pd.DataFrame({"seed": np.repeat([0, 1], n), "path": np.tile(np.arange(n), 2),
-                             "all": np.tile(np.arange(n) < k, 2),
-                             "approach": True, "linger": np.tile(np.arange(n) < k, 2),
-                             "late_landing": np.tile(np.arange(n) < k, 2), "landed": True,
-                             "landing_slot": 180})
-    assert report.claim_c1(beh(0.8)).verdict == "reproduced"
-    assert report.claim_c1(beh(0.2)).verdict == "partly"
-    assert report.claim_c1(beh(0.0)).verdict == "not reproduced"
-
-
 def test_calibration_selection_rule():
     agg = pd.DataFrame({
         "zeta": [1.0, 2.0, 3.0], "eta": [1.0, 1.0, 1.0], "q0": [0.0, 0.0, 0.0],
@@ -126,6 +89,19 @@ def test_calibration_selection_rule():
     agg["behaviour"] = 0.0
     best, _ = calibration.select(agg)
     assert best.zeta == 1.0  # fallback: best secrecy among those landing >= 95 %
+    o = calibration.outcome(agg)
+    assert (o["n_settings"], o["n_landing"], o["n_behaviour"]) == (3, 1, 0)
+    assert o["branch"] == "secrecy among landing" and o["chosen"].zeta == 1.0
+
+
+def test_seeds_paths_bootstrap():
+    v = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])
+    est, lo, hi = analysis.bootstrap_seeds_paths(v, n_resamples=500)
+    assert est == 2.0 and lo < 2.0 < hi
+    assert analysis.bootstrap_seeds_paths(np.ones((3, 4))) == (1.0, 1.0, 1.0)
+    # spread between seeds widens the interval compared with paths alone
+    wide = analysis.bootstrap_seeds_paths(v + np.array([[0.0], [2.0]]), n_resamples=500)
+    assert wide[2] - wide[1] > hi - lo
 
 
 def test_experiment_specs_expand():

@@ -69,6 +69,20 @@ def aggregate(rows: pd.DataFrame) -> pd.DataFrame:
     return agg
 
 
+def outcome(agg: pd.DataFrame) -> dict:
+    """The sweep's result as numbers: n_settings, n_landing (settings landing on ≥ MIN_LANDING
+    of greedy paths), n_behaviour (settings showing the Fig. 2 behaviour on any path), branch
+    (which step of the rule chose) and the chosen row (``chosen``)."""
+    best, _ = select(agg)
+    n_beh = int((agg["behaviour"] > 0).sum())
+    return {"n_settings": len(agg),
+            "n_landing": int((agg["greedy_landing_rate"] >= MIN_LANDING).sum()),
+            "n_behaviour": n_beh, "branch": "behaviour" if n_beh else (
+                "secrecy among landing" if (agg["greedy_landing_rate"] >= MIN_LANDING).any()
+                else "secrecy, no setting lands"),
+            "chosen": best}
+
+
 def select(agg: pd.DataFrame) -> tuple[pd.Series, str]:
     """Apply the selection rule; returns (chosen row, one-paragraph explanation)."""
     feasible = agg[agg["greedy_landing_rate"] >= MIN_LANDING]

@@ -10,11 +10,15 @@ eave's walk without path sampling (:func:`replication.model.optimum.policy_expec
 :func:`~replication.model.optimum.trajectory_expectation`; per-seed means for learners); the
 clairvoyant optimum has none (NaN).
 
-**Intervals.** ``ci_low`` / ``ci_high`` are 95 % bootstrap intervals of the mean
-(:func:`replication.study.metrics.bootstrap_ci`: ``scipy.stats.bootstrap``, BCa): over paths for the
-baselines and for a learner trained with one seed; over the per-seed means (each over the same P
-paths) for a learner trained with several seeds, so that the interval reflects the spread
-between training runs (with few seeds, a rough one).
+**Intervals.** ``ci_low`` / ``ci_high`` are 95 % percentile bootstrap intervals of the sampled
+mean (:func:`replication.study.metrics.bootstrap_seeds_paths`); ``ci_over`` says what they are
+over: ``paths`` for the baselines and a learner trained with one seed, ``seeds x paths`` for a
+learner trained with several seeds (each resample draws seeds and common paths with
+replacement, so the interval covers both the spread between training runs and the path
+sampling).
+
+**Gap.** ``gap_closed`` = (policy - straight line) / (online optimum - straight line) on the
+sampled means; ``exact_gap_closed`` the same on the exact expectations (NaN without one).
 """
 
 from __future__ import annotations
@@ -31,13 +35,13 @@ from ..errors import ConfigError
 from ..learning.learners import LEARNERS, Learner, learner_trajectories, train_learner
 from ..model import optimum as B
 from ..model.mdp import Tables, build_tables, sample_eave_paths
-from .metrics import bootstrap_ci
+from .metrics import bootstrap_seeds_paths
 
 BASELINES = ("straight_line", "fly_hover_fly", "open_loop_optimum", "online_optimum",
              "clairvoyant_optimum")
-TABLE_COLUMNS = ("policy", "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
+TABLE_COLUMNS = ("policy", "avg_secrecy_rate", "ci_low", "ci_high", "ci_over", "landing_rate",
                  "mean_landing_slot", "gap_closed", "exact_avg_secrecy_rate",
-                 "exact_landing_rate", "n_seeds", "n_paths")
+                 "exact_landing_rate", "exact_gap_closed", "n_seeds", "n_paths")
 
 
 def training_seeds(cfg: RunConfig, seeds: int | Sequence[int]) -> list[int]:
@@ -93,23 +97,26 @@ def summarize(scores: Mapping[str, Sequence[B.Score]], seed: int = 0,
         sec = np.stack([s.avg_secrecy_rate for s in per_seed])  # (K, P)
         landed = np.stack([s.landed for s in per_seed])
         slot = np.stack([s.landing_slot for s in per_seed])
-        sample = sec[0] if len(per_seed) == 1 else sec.mean(axis=1)
-        _, lo, hi = bootstrap_ci(sample, n_resamples=n_resamples, seed=seed)
+        _, lo, hi = bootstrap_seeds_paths(sec, n_resamples=n_resamples, seed=seed)
         ex = np.array(exact.get(name, [(np.nan, np.nan)]), dtype=float).reshape(-1, 2)
         rows.append({
             "exact_avg_secrecy_rate": float(ex[:, 0].mean()),
             "exact_landing_rate": float(ex[:, 1].mean()),
             "policy": name, "avg_secrecy_rate": float(sec.mean()), "ci_low": lo, "ci_high": hi,
+            "ci_over": "paths" if len(per_seed) == 1 else "seeds x paths",
             "landing_rate": float(landed.mean()),
             "mean_landing_slot": float(slot[landed].mean()) if landed.any() else float("nan"),
             "n_seeds": len(per_seed), "n_paths": sec.shape[1]})
-    df = pd.DataFrame(rows, columns=[c for c in TABLE_COLUMNS if c != "gap_closed"])
-    ref = df.set_index("policy")["avg_secrecy_rate"]
-    if {"straight_line", "online_optimum"} <= set(ref.index):
-        span = ref["online_optimum"] - ref["straight_line"]
-        df["gap_closed"] = (df["avg_secrecy_rate"] - ref["straight_line"]) / span
-    else:
-        df["gap_closed"] = np.nan
+    df = pd.DataFrame(rows, columns=[c for c in TABLE_COLUMNS
+                                     if c not in ("gap_closed", "exact_gap_closed")])
+    for col, gap in (("avg_secrecy_rate", "gap_closed"), ("exact_avg_secrecy_rate",
+                                                          "exact_gap_closed")):
+        ref = df.set_index("policy")[col]
+        if {"straight_line", "online_optimum"} <= set(ref.index):
+            span = ref["online_optimum"] - ref["straight_line"]
+            df[gap] = (df[col] - ref["straight_line"]) / span
+        else:
+            df[gap] = np.nan
     return df[list(TABLE_COLUMNS)]
 
 

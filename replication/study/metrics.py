@@ -82,7 +82,8 @@ def bootstrap_ci(samples, statistic=np.mean, confidence: float = 0.95, n_resampl
 
 def bootstrap_diff_ci(a, b, confidence: float = 0.95, n_resamples: int = 2000,
                       seed: int = 0) -> tuple[float, float, float]:
-    """(mean(a) - mean(b), low, high) for independent samples (e.g. per-seed means of two α)."""
+    """(mean(a) - mean(b), low, high): percentile bootstrap for two independent groups (e.g.
+    per-seed means of two α); each group is resampled on its own (unpaired, D22)."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     est = float(a.mean() - b.mean())
@@ -92,6 +93,32 @@ def bootstrap_diff_ci(a, b, confidence: float = 0.95, n_resamples: int = 2000,
                           n_resamples=n_resamples, method="percentile", vectorized=False,
                           rng=np.random.default_rng(seed))
     lo, hi = res.confidence_interval
+    return est, float(lo), float(hi)
+
+
+def bootstrap_seeds_paths(values, confidence: float = 0.95, n_resamples: int = 2000,
+                          seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high): percentile bootstrap of the grand mean of ``values`` (K, P), K training
+    seeds scored on the same P eave paths (common paths, a crossed design). Each resample draws
+    K seeds and P paths with replacement, independently, and averages the K x P sub-table, so the
+    interval covers both the spread between training runs and the path sampling. With K = 1 it
+    is the bootstrap over paths; with no spread the interval collapses to the estimate."""
+    v = np.asarray(values, float)
+    if v.ndim != 2:
+        raise ValueError(f"values must be (seeds, paths), got shape {v.shape}")
+    est = float(v.mean())
+    k, p = v.shape
+    if v.size < 2 or np.all(v == v.flat[0]):
+        return est, est, est
+    rng = np.random.default_rng(seed)
+    boots = np.empty(n_resamples)
+    for r in range(n_resamples):
+        rows = rng.integers(0, k, size=k)
+        cols = rng.integers(0, p, size=p)
+        # mean over the crossed resample = mean over rows of (row means on the drawn paths)
+        boots[r] = v[rows][:, cols].mean()
+    q = (1 - confidence) / 2
+    lo, hi = np.quantile(boots, [q, 1 - q])
     return est, float(lo), float(hi)
 
 

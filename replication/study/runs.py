@@ -8,6 +8,7 @@ naming the ``make`` target that produces it.
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,6 +176,9 @@ def comparison_example(ctx: Context) -> dict:
     if not p.exists():
         raise MissingDataError(f"comparison example {p} is missing: run `{ctx.make_target}`")
     z = np.load(p)
-    cfg = RunConfig()
+    if "config" not in z.files:
+        raise MissingDataError(f"comparison example {p} predates the stored config: run "
+                               f"`{ctx.make_target}` to recompute it")
+    cfg = RunConfig.from_dict(json.loads(str(z["config"])))
     return {"tables": build_tables(cfg), "scenario": cfg.scenario, "eave_path": z["eave_path"],
             "trajectories": dict(zip(z["names"].tolist(), z["trajectories"]))}

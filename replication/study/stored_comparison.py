@@ -6,17 +6,22 @@ exact optima come from :mod:`replication.model.optimum`; everything is scored on
 by :func:`replication.study.comparison.run_comparison`. Outputs under ``<data>/compare/``:
 
 * ``table.csv``: one row per policy (:data:`replication.study.comparison.TABLE_COLUMNS`);
-* ``example.npz``: eave path 0 and every policy's trajectory on it (first seed), for the figure.
+* ``example.npz``: eave path 0 and every policy's trajectory on it (first seed), for the figure,
+  and the scenario's config (JSON) it was computed with.
+
+The baselines and the common paths use the scenario stored in the learners' datasets (all of
+them must share one scenario; a mismatch is an error), never the package defaults.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 from .. import experiments
-from ..config import RunConfig
+from ..errors import DatasetError
 from ..learning.learners import Learner
 from ..storage.atomic import atomic_open, digest, is_current, mark_current
 from ..storage.reader import load_config, load_qtable
@@ -25,6 +30,8 @@ from .runs import run_path
 
 N_PATHS = {False: 1000, True: 200}
 PATH_SEED = 12345  # root seed of the common eave paths, distinct from every training seed
+#: bumped when the table's computation changes, so that a cached table is recomputed
+METHOD = "2: intervals over seeds x paths, exact gap"
 
 #: learner name -> (experiment, variant, alpha or None)
 GROUPS = {
@@ -72,7 +79,13 @@ def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
     if missing:
         raise FileNotFoundError(f"comparison needs {missing[0]} (run the training experiments)")
     configs = {k: [load_config(p) for p in v] for k, v in runs.items()}
-    key = digest({"n_paths": n_paths, "seed": PATH_SEED,
+    scenarios = {json.dumps(c.to_dict()["scenario"], sort_keys=True) for v in configs.values()
+                 for c in v}
+    if len(scenarios) != 1:
+        raise DatasetError(f"the learners' datasets under {data} hold {len(scenarios)} different "
+                           "scenarios; the comparison needs one")
+    base = next(iter(configs.values()))[0]  # its scenario is every run's; the rest is unused
+    key = digest({"n_paths": n_paths, "seed": PATH_SEED, "method": METHOD,
                   "runs": {k: [c.to_json() for c in v] for k, v in configs.items()}})
     if not force and is_current(table_path, key):
         return table_path
@@ -80,7 +93,7 @@ def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
     for label, paths in runs.items():
         learners.append(Learner(label, time_aware=configs[label][0].learning.time_aware))
         q_tables[label] = [load_qtable(p) for p in paths]
-    cmp = run_comparison(RunConfig(), n_paths=n_paths, seed=PATH_SEED, learners=learners,
+    cmp = run_comparison(base, n_paths=n_paths, seed=PATH_SEED, learners=learners,
                          q_tables=q_tables)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_open(table_path, "w") as f:
@@ -88,6 +101,7 @@ def build_comparison(data: Path, quick: bool = False, jobs: int | None = None,
     names = list(cmp.trajectories)
     with atomic_open(out / "example.npz") as f:
         np.savez(f, eave_path=cmp.paths[0], names=np.array(names),
-                 trajectories=np.stack([cmp.trajectories[n][0, 0] for n in names]))
+                 trajectories=np.stack([cmp.trajectories[n][0, 0] for n in names]),
+                 config=np.array(base.to_json()))
     mark_current(table_path, key)
     return table_path
