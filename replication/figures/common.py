@@ -19,7 +19,7 @@ def save(fig, out_dir: str | Path, name: str) -> list[Path]:
     return paths
 
 
-def colored_path(ax, x, y, cmap="viridis", lw=2.0, norm=None):
+def colored_path(ax, x, y, cmap="viridis", lw=2.0, norm=None, dots=True):
     pts = np.column_stack([x, y]).reshape(-1, 1, 2)
     segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
     t = np.arange(1, len(x) + 1)
@@ -27,8 +27,9 @@ def colored_path(ax, x, y, cmap="viridis", lw=2.0, norm=None):
     lc = LineCollection(segs, cmap=cmap, norm=norm, linewidths=lw)
     lc.set_array(t[:-1])
     ax.add_collection(lc)
-    sc = ax.scatter(x, y, c=t, cmap=cmap, norm=norm, s=14, zorder=3, edgecolors="none")
-    return sc
+    if not dots:
+        return lc
+    return ax.scatter(x, y, c=t, cmap=cmap, norm=norm, s=14, zorder=3, edgecolors="none")
 
 
 def draw_plane(ax, scenario):

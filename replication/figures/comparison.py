@@ -41,10 +41,10 @@ def trajectories_figure(tables: Tables, scenario: ScenarioConfig, eave_path: np.
     for ax, (name, traj) in zip(axes.flat, trajectories.items()):
         traj = np.asarray(traj)
         sc = B.score(tables, traj[None], eave_path[None])
-        land = (f"lands t={int(sc.landing_slot[0])}" if sc.landed[0] else "does not land")
         ux, uy = tables.uav.xy(traj)
         fig2_trajectory(ux, uy, ex, ey, scenario, ax=ax,
-                        title=f"{name}\n{sc.avg_secrecy_rate[0]:.4f} bit/s/Hz, {land}")
+                        title=f"{name}: {sc.avg_secrecy_rate[0]:.4f} bit/s/Hz on this path",
+                        landing_slot=int(sc.landing_slot[0]) if sc.landed[0] else 0)
     for ax in list(axes.flat)[k:]:
         ax.set_visible(False)
     mappable = plt.cm.ScalarMappable(norm=plt.Normalize(1, tables.n_slots), cmap="viridis")
@@ -95,23 +95,53 @@ def secrecy_maps(tables: Tables, scenario: ScenarioConfig, eave_point: int | Non
     return fig
 
 
+def landed_label(rate: float) -> str:
+    """Landing rate as displayed: "100 %" only when every path landed; otherwise rounded down
+    to one decimal, so that a rate below 1 never reads as 100 %."""
+    return "100 %" if rate >= 1 else f"{np.floor(1000 * rate) / 10:.1f} %"
+
+
 def comparison_bars(table: pd.DataFrame, title: str | None = None):
-    """Horizontal bars of ``avg_secrecy_rate`` with the ``ci_low``/``ci_high`` interval per
-    policy (a :func:`replication.study.comparison.compare` table); hatched bars did not always land."""
+    """One row per policy of a :func:`replication.study.comparison.compare` table: the bar is
+    the exact expected Eq. (8) rate (``exact_avg_secrecy_rate``; the sampled mean where there
+    is none, drawn lighter), the dot and whiskers the sampled mean on the common paths with its
+    95 % interval (``ci_low``/``ci_high``, over ``ci_over``). Bars are hatched when the policy
+    lands on fewer than all paths, i.e. violates (9b) on some."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     df = table.iloc[::-1]
     y = np.arange(len(df))
-    fig, ax = plt.subplots(figsize=(7.5, 0.45 * len(df) + 1.4))
+    fig, ax = plt.subplots(figsize=(8.2, 0.45 * len(df) + 2.6), layout="constrained")
+    exact = df["exact_avg_secrecy_rate"].to_numpy(float) if "exact_avg_secrecy_rate" in df \
+        else np.full(len(df), np.nan)
+    has_exact = np.isfinite(exact)
+    value = np.where(has_exact, exact, df["avg_secrecy_rate"].to_numpy(float))
     colors = ["tab:blue" if p.startswith("q_") else "tab:gray" for p in df["policy"]]
-    bars = ax.barh(y, df["avg_secrecy_rate"], color=colors, alpha=0.85)
+    bars = ax.barh(y, value, color=colors, alpha=0.85)
+    for bar, ok in zip(bars, has_exact):
+        if not ok:
+            bar.set_alpha(0.35)
     err = np.vstack([df["avg_secrecy_rate"] - df["ci_low"], df["ci_high"] - df["avg_secrecy_rate"]])
-    ax.errorbar(df["avg_secrecy_rate"], y, xerr=err, fmt="none", ecolor="k", capsize=3, lw=1)
+    ax.errorbar(df["avg_secrecy_rate"], y, xerr=err, fmt="o", ms=3, color="k", ecolor="k",
+                capsize=3, lw=1)
     for bar, rate in zip(bars, df["landing_rate"]):
         if rate < 1:
             bar.set_hatch("//")
-    ax.set_yticks(y, [f"{p} (landed {r:.0%})" for p, r in zip(df["policy"], df["landing_rate"])],
-                  fontsize=8)
+            bar.set_edgecolor("w")
+    ax.set_yticks(y, [f"{p} (landed {landed_label(r)})"
+                      for p, r in zip(df["policy"], df["landing_rate"])], fontsize=8)
     ax.set_xlabel("average secrecy rate, Eq. (8) [bit/s/Hz]")
     ax.grid(True, axis="x", lw=0.3, alpha=0.5)
-    ax.set_title(title or "Learners vs baselines on common eave paths", fontsize=10)
-    fig.tight_layout()
+    over = sorted(set(df["ci_over"])) if "ci_over" in df else ["paths"]
+    keys = [Patch(color="tab:gray", label="baseline / optimum: exact expectation"),
+            Patch(color="tab:blue", label="Q-learner: exact expectation of the greedy policy "
+                                          "(mean over seeds)"),
+            Patch(color="tab:gray", alpha=0.35, label="no exact value: sampled mean"),
+            Patch(facecolor="0.7", hatch="//", edgecolor="w",
+                  label="lands on < 100 % of paths (violates (9b) on the rest)"),
+            Line2D([], [], color="k", marker="o", ms=3,
+                   label=f"sampled mean, 95 % interval over {' / '.join(over)}")]
+    fig.legend(handles=keys, fontsize=7, loc="outside lower center", ncol=2, frameon=False)
+    ax.set_title(title or "Learners vs baselines on the same eavesdropper walks", fontsize=10)
     return fig

@@ -22,33 +22,67 @@ from .common import colored_path, draw_plane
 ALPHA_COLORS = {0.01: "tab:green", 0.1: "tab:orange", 0.3: "tab:blue"}
 
 
+def _eave_inset(ax, eave_x, eave_y, scenario, n: int):
+    """The eave's walk in a small axes of its own area: no jitter; each visited point is a dot
+    whose area grows with the number of slots spent there, the path coloured by slot."""
+    e = (scenario.eave_points - 1) * scenario.eave_spacing_m / 2
+    ins = ax.inset_axes([0.66, 0.125, 0.31, 0.29])
+    norm = plt.Normalize(1, n)
+    ex, ey = np.asarray(eave_x, float), np.asarray(eave_y, float)
+    colored_path(ins, ex, ey, cmap="plasma", lw=1.0, norm=norm, dots=False)
+    pts, counts = np.unique(np.column_stack([ex, ey]), axis=0, return_counts=True)
+    ins.scatter(pts[:, 0], pts[:, 1], s=4 + 60 * counts / counts.max(), facecolors="none",
+                edgecolors="0.3", lw=0.6, zorder=4)
+    ins.plot(0, 0, marker="^", color="k", ms=5, zorder=5)
+    pad = scenario.eave_spacing_m / 2
+    ins.set_xlim(-e - pad, e + pad)
+    ins.set_ylim(-e - pad, e + pad)
+    ins.set_xticks([-e, 0, e])
+    ins.set_yticks([-e, 0, e])
+    ins.tick_params(labelsize=5, pad=1, length=2)
+    ins.set_xlabel("x [m]", fontsize=5, labelpad=0)
+    ins.set_ylabel("y [m]", fontsize=5, labelpad=0)
+    ins.set_title("eave walk (colour: slot; circle area: slots spent)", fontsize=5, pad=2)
+    ins.set_aspect("equal")
+    cax = ax.inset_axes([0.66, 0.03, 0.31, 0.015])
+    cb = plt.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="plasma"), cax=cax,
+                      orientation="horizontal")
+    cb.ax.tick_params(labelsize=4.5, pad=1, length=1.5)
+    return ins
+
+
 def fig2_trajectory(uav_x, uav_y, eave_x, eave_y, scenario, *, title: str | None = None,
-                    ax=None):
-    """Fig. 2: one greedy flight (uav_x/uav_y (N,) metres) coloured by slot, with the eave's
-    walk (eave_x/eave_y (N,)) in a smaller inset axes on its own area."""
+                    landing_slot: int | None = None, ax=None):
+    """Fig. 2: one greedy flight (uav_x/uav_y (N,) metres) coloured by slot over the whole
+    episode, with the eave's walk (eave_x/eave_y (N,)) in an inset on its own area.
+
+    ``landing_slot`` (1-based, 0 = never) goes into the title; the slots after landing, spent
+    hovering at the landing point (D9), are marked on the plane and on the colour bar.
+    """
     own = ax is None
-    fig, ax = (plt.subplots(figsize=(6.4, 5.6)) if own else (ax.figure, ax))
+    fig, ax = (plt.subplots(figsize=(6.6, 5.8)) if own else (ax.figure, ax))
     draw_plane(ax, scenario)
     n = len(uav_x)
     norm = plt.Normalize(1, n)
     sc = colored_path(ax, uav_x, uav_y, norm=norm)
+    land = None if landing_slot is None else int(landing_slot)
+    if land:
+        ax.annotate(f"slots {land}-{n}: hovering\nat the landing point (D9)",
+                    xy=scenario.landing_m, xytext=(scenario.landing_m[0] - 2,
+                                                   scenario.landing_m[1] + 11),
+                    fontsize=6.5, ha="center", arrowprops=dict(arrowstyle="-", lw=0.6))
     if own:
-        fig.colorbar(sc, ax=ax, label="time slot t", shrink=0.85)
+        cb = fig.colorbar(sc, ax=ax, label="time slot t", shrink=0.85)
+        if land:
+            cb.ax.axhline(land, color="tab:red", lw=1.5)
+            cb.ax.text(1.9, land, f"lands t={land}", transform=cb.ax.get_yaxis_transform(),
+                       fontsize=6, color="tab:red", va="center")
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
-    e = (scenario.eave_points - 1) * scenario.eave_spacing_m / 2
-    ins = ax.inset_axes([0.68, 0.07, 0.29, 0.29])
-    jitter = np.linspace(-0.6, 0.6, n)  # separate revisits of the same point a little
-    colored_path(ins, np.asarray(eave_x) + jitter, np.asarray(eave_y) - jitter, cmap="plasma",
-                  lw=1.0, norm=norm)
-    ins.plot(0, 0, marker="^", color="k", ms=6)
-    ins.set_xlim(-e - 2, e + 2)
-    ins.set_ylim(-e - 2, e + 2)
-    ins.set_xticks([-e, 0, e])
-    ins.set_yticks([-e, 0, e])
-    ins.tick_params(labelsize=5, pad=1)
-    ins.set_title("eave walk", fontsize=7)
-    ins.set_aspect("equal")
-    ax.set_title(title or "Greedy UAV trajectory", fontsize=10)
+    _eave_inset(ax, eave_x, eave_y, scenario, n)
+    head = title or "Greedy UAV trajectory"
+    if land is not None:
+        head += f"\nlands at slot {land} of {n}" if land else f"\ndoes not land by slot {n} (violates (9b))"
+    ax.set_title(head, fontsize=9)
     return fig
 
 
@@ -58,19 +92,25 @@ def fig2_paths(uav_x, uav_y, eave_x, eave_y, scenario, *, k: int = 6, landed=Non
     k = min(k, len(uav_x))
     cols = 3
     rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.0 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols + 1.0, 4.3 * rows), squeeze=False,
+                             layout="constrained")
     for i, ax in enumerate(axes.flat):
         if i >= k:
             ax.set_visible(False)
             continue
-        t = f"path {i}"
+        slot = None
         if landed is not None:
-            t += f": landed at t={int(landing_slot[i])}" if landed[i] else ": did not land"
-        fig2_trajectory(uav_x[i], uav_y[i], eave_x[i], eave_y[i], scenario, title=t, ax=ax)
+            slot = int(landing_slot[i]) if landed[i] else 0
+        fig2_trajectory(uav_x[i], uav_y[i], eave_x[i], eave_y[i], scenario, title=f"path {i}",
+                        landing_slot=slot, ax=ax)
+    fig.colorbar(plt.cm.ScalarMappable(norm=plt.Normalize(1, len(uav_x[0])), cmap="viridis"),
+                 ax=axes.ravel().tolist(), label="time slot t (UAV)", shrink=0.6)
     if suptitle:
         fig.suptitle(suptitle)
-    fig.tight_layout()
     return fig
+
+
+BAND_NOTE = "shaded band: 95 % bootstrap interval of the mean over seeds"
 
 
 def _band_plot(ax, curves: pd.DataFrame, value: str, x: str = "episode"):
@@ -84,7 +124,7 @@ def _band_plot(ax, curves: pd.DataFrame, value: str, x: str = "episode"):
         ax.plot(xs, mean, color=c, lw=1.3, label=f"α = {alpha:g} ({len(m)} seeds)")
         ax.fill_between(xs, lo, hi, color=c, alpha=0.25, lw=0)
     ax.grid(True, lw=0.3, alpha=0.5)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, title=BAND_NOTE, title_fontsize=7)
 
 
 def fig3_episode_rewards(curves: pd.DataFrame):
@@ -131,34 +171,50 @@ def calibration_heatmap(agg: pd.DataFrame, chosen: dict | None = None,
                         metrics=("behaviour", "greedy_landing_rate", "greedy_landing_slot",
                                  "greedy_secrecy")):
     """Heatmaps of the calibration sweep (D3-D5): one row per q0, one column per metric, axes
-    ζ (x) and η (y); the chosen setting is outlined."""
+    ζ (x) and η (y), one colour scale per metric shared by all q0 rows; cells that never land
+    (no landing slot) are hatched grey; the chosen setting is outlined in red."""
+    from matplotlib.patches import Patch
+
     labels = {"behaviour": "Fig. 2 behaviour (fraction of paths)",
               "greedy_landing_rate": "greedy landing rate",
               "greedy_landing_slot": "mean landing slot",
               "greedy_secrecy": "greedy avg secrecy [bit/s/Hz]"}
     q0s = sorted(agg["q0"].unique())
-    fig, axes = plt.subplots(len(q0s), len(metrics), figsize=(4.0 * len(metrics), 3.3 * len(q0s)),
-                             squeeze=False)
-    for i, q0 in enumerate(q0s):
-        sub = agg[agg["q0"] == q0]
-        for j, m in enumerate(metrics):
+    fig, axes = plt.subplots(len(q0s), len(metrics), figsize=(4.3 * len(metrics), 3.6 * len(q0s)),
+                             squeeze=False, layout="constrained")
+    cmap = plt.get_cmap("viridis")
+    for j, m in enumerate(metrics):
+        vals = agg[m].to_numpy(float)
+        norm = plt.Normalize(np.nanmin(vals), np.nanmax(vals)) if np.isfinite(vals).any() \
+            else plt.Normalize(0, 1)
+        for i, q0 in enumerate(q0s):
             ax = axes[i, j]
-            piv = sub.pivot(index="eta", columns="zeta", values=m).sort_index()
-            im = ax.imshow(piv.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
-            ax.set_xticks(range(piv.shape[1]), [f"{v:g}" for v in piv.columns], fontsize=7,
-                          rotation=45)
-            ax.set_yticks(range(piv.shape[0]), [f"{v:g}" for v in piv.index], fontsize=7)
-            for (r, c), v in np.ndenumerate(piv.to_numpy()):
+            piv = agg[agg["q0"] == q0].pivot(index="eta", columns="zeta", values=m).sort_index()
+            z = piv.to_numpy(float)
+            ax.set_facecolor("0.85")
+            im = ax.imshow(np.ma.masked_invalid(z), origin="lower", aspect="auto", cmap=cmap,
+                           norm=norm)
+            for (r, c), v in np.ndenumerate(z):
                 if np.isfinite(v):
+                    rgb = cmap(norm(v))[:3]
+                    light = 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5
                     ax.text(c, r, f"{v:.2f}" if abs(v) < 10 else f"{v:.0f}", ha="center",
-                            va="center", fontsize=5.5, color="w")
+                            va="center", fontsize=6.5, color="k" if light else "w")
+                else:
+                    ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False,
+                                               hatch="xx", ec="0.55", lw=0))
             if chosen is not None and chosen["q0"] == q0:
                 c = list(piv.columns).index(chosen["zeta"])
                 r = list(piv.index).index(chosen["eta"])
                 ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec="red", lw=2))
+            ax.set_xticks(range(piv.shape[1]), [f"{v:g}" for v in piv.columns], fontsize=7,
+                          rotation=45)
+            ax.set_yticks(range(piv.shape[0]), [f"{v:g}" for v in piv.index], fontsize=7)
             ax.set_xlabel("ζ")
             ax.set_ylabel("η")
             ax.set_title(f"{labels.get(m, m)}\nq0 = {q0:g}", fontsize=8)
-            fig.colorbar(im, ax=ax, shrink=0.8)
-    fig.tight_layout()
+        fig.colorbar(im, ax=axes[:, j].tolist(), shrink=0.7, location="bottom")
+    keys = [Patch(facecolor="0.85", hatch="xx", edgecolor="0.55", label="never lands (no slot)"),
+            Patch(facecolor="none", edgecolor="red", lw=2, label="chosen setting")]
+    fig.legend(handles=keys, loc="outside upper center", ncol=2, fontsize=8)
     return fig
