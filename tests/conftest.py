@@ -120,3 +120,22 @@ def reference_run(cfg, snapshot_at=()):
     ref.update(uav_x=ux, uav_y=uy, eave_x=ex, eave_y=ey)
     return {"steps": ref, "summary": result.summary, "evals": evals, "q": result.q,
             "snapshots": snaps, "tables": tables}
+
+
+@pytest.fixture(scope="session")
+def quick_run(tmp_path_factory):
+    """`replication figures --quick` into a temporary folder, run twice (the second time without
+    notebooks): (data, out, first, second); ``first.report`` holds the first report's bytes."""
+    import subprocess
+    import sys
+
+    base = tmp_path_factory.mktemp("quick")
+    data, out = base / "data", base / "out"
+    cmd = [sys.executable, "-m", "replication", "figures", "--quick", "--data", str(data),
+           "--out", str(out), "--jobs", "2"]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert first.returncode == 0, first.stderr[-3000:]
+    first.report = (out / "REPLICATION.md").read_bytes()
+    second = subprocess.run(cmd + ["--no-notebooks"], capture_output=True, text=True,
+                            timeout=300)
+    return data, out, first, second

@@ -18,19 +18,6 @@ FIGURES = ("fig2", "fig2_paths", "fig3", "fig4", "calibration", "comparison",
            "optimal_vs_learned", "secrecy_maps")
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    base = tmp_path_factory.mktemp("quick")
-    data, out = base / "data", base / "out"
-    cmd = [sys.executable, "-m", "replication", "figures", "--quick", "--data", str(data),
-           "--out", str(out), "--jobs", "2"]
-    first = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    assert first.returncode == 0, first.stderr[-3000:]
-    second = subprocess.run(cmd + ["--no-notebooks"], capture_output=True, text=True,
-                            timeout=300)
-    return data, out, first, second
-
-
 @pytest.mark.slow
 def test_quick_pipeline_writes_figures(quick_run):
     _, out, _, _ = quick_run
@@ -53,6 +40,9 @@ def test_quick_pipeline_executes_every_notebook(quick_run):
         assert not any(o.get("output_type") == "error" for c in code for o in c.outputs), name
         html = (out / "report" / f"{name}.html").read_text()
         assert "<html" in html and len(html) > 10_000
+        # no execution timestamps: a rerun on the same data rewrites them byte for byte
+        assert not any("execution" in c.metadata for c in nb.cells), name
+        assert "iopub.execute_input" not in html and "shell.execute_reply" not in html
 
 
 @pytest.mark.slow
@@ -63,7 +53,8 @@ def test_quick_pipeline_report_and_caching(quick_run):
         assert f"**{claim} (" in md
     assert "QUICK" in md and "Deviations register" in md and "online_optimum" in md
     assert md.count("— reproduced.") + md.count("— partly.") + md.count("— not reproduced.") == 4
-    # the second run recomputes nothing
+    # the second run recomputes nothing and writes the same report, byte for byte
+    assert (out / "REPLICATION.md").read_bytes() == quick_run[2].report
     assert second.returncode == 0, second.stderr[-2000:]
     assert "training" not in second.stderr and "up to date" in second.stderr
     # canonical runs log every step, their .rrd recordings sit next to them
@@ -97,3 +88,11 @@ def test_figures_cli_rejects_bad_input(tmp_path):
     r = subprocess.run([sys.executable, "-m", "replication", "figures", "--jobs", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--jobs" in r.stderr
+
+
+def test_strip_volatile_removes_timestamps():
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("1")])
+    nb.cells[0].metadata["execution"] = {"iopub.execute_input": "2026-01-01T00:00:00Z"}
+    nb.metadata["widgets"] = {}
+    pipeline.strip_volatile(nb)
+    assert "execution" not in nb.cells[0].metadata and "widgets" not in nb.metadata

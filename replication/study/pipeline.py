@@ -10,7 +10,11 @@ Steps (each skipped when its output already exists for the same inputs):
 3. the policy comparison (baselines, exact optima, learners) -> ``<data>/compare/``;
 4. the notebooks, executed with nbclient into ``<out>/report/*.ipynb`` and ``*.html``; they
    write the figures into ``<out>/figures/``;
-5. ``<out>/REPLICATION.md`` from :mod:`replication.study.report`.
+5. ``<out>/REPLICATION.md`` from :mod:`replication.study.report` (and, for the full-scale
+   report in ``paper/``, its summary block copied into ``README.md``).
+
+Executed notebooks are stripped of execution timestamps (:func:`strip_volatile`), so a second
+run on the same commit and data rewrites ``paper/`` byte for byte.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from ..storage.atomic import atomic_open, digest, is_current, mark_current
 from ..storage.reader import load_config
 from ..storage.writer import record_run
 from .parallel import default_jobs, pmap
-from .report import write_report
+from .report import write_readme_summary, write_report
 from .runs import ROOT, run_path
 from .stored_comparison import build_comparison
 
@@ -107,7 +111,7 @@ def ensure_comparison(data: Path, quick: bool, jobs: int | None) -> None:
 def _execute_notebook(name: str, report: Path) -> Path:
     nb = nbformat.read(ROOT / "notebooks" / f"{name}.ipynb", as_version=4)
     t0 = time.perf_counter()
-    client = NotebookClient(nb, timeout=600, kernel_name="python3",
+    client = NotebookClient(nb, timeout=600, kernel_name="python3", record_timing=False,
                             extra_arguments=["--IPKernelApp.log_level=ERROR"],
                             resources={"metadata": {"path": str(ROOT / "notebooks")}})
     try:
@@ -117,6 +121,7 @@ def _execute_notebook(name: str, report: Path) -> Path:
         nbformat.write(nb, failed)
         raise PipelineError(f"notebook {name} failed: {exc.ename}: {exc.evalue} "
                             f"(partly executed copy: {failed})") from None
+    strip_volatile(nb)
     with atomic_open(report / f"{name}.ipynb", "w") as f:
         nbformat.write(nb, f)
     html, _ = HTMLExporter().from_notebook_node(nb)
@@ -124,6 +129,17 @@ def _execute_notebook(name: str, report: Path) -> Path:
         f.write(html)
     log(f"notebook {name}: executed in {time.perf_counter() - t0:.1f} s")
     return report / f"{name}.html"
+
+
+def strip_volatile(nb) -> None:
+    """Remove what changes from one execution to the next without the results changing
+    (execution timestamps, kernel run metadata), so that re-running ``make figures`` on the
+    same commit and data leaves ``paper/`` byte-identical."""
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
+        cell.metadata.pop("ExecuteTime", None)
+    nb.metadata.pop("papermill", None)
+    nb.metadata.pop("widgets", None)
 
 
 def execute_notebooks(data: Path, out: Path, quick: bool, names=NOTEBOOKS,
@@ -163,6 +179,9 @@ def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
     if notebooks:
         step("notebooks", execute_notebooks, data, out, quick, NOTEBOOKS, jobs)
     path = write_report(data, out, quick)
+    if not quick and out.resolve() == (ROOT / "paper").resolve():
+        write_readme_summary(path, ROOT / "README.md")
+        log("README.md: summary block updated from the report")
     log(f"done in {time.perf_counter() - t0:.0f} s: {path}")
     log(footprint(data))
 
