@@ -154,11 +154,12 @@ def claim_c2(curves: pd.DataFrame, greedy_exact: pd.DataFrame | None = None) -> 
         lr = metrics.bootstrap_ci(land.loc[np.isclose(land["alpha"], a), "landing_rate"])
         ok = conv and lr[0] >= C2_LANDING
         passed.append(ok)
-        txt = (f"α={a:g}: converged {'yes' if conv else 'no'}, training landing rate (last "
-               f"10,000 episodes) {fmt_ci(lr)}")
+        txt = (f"α={a:g}: converged {'yes' if conv else 'no'}, ξ-greedy training landing rate "
+               f"(last 10,000 episodes, CI over seeds) {fmt_ci(lr)}")
         if greedy_exact is not None:
             g = greedy_exact[np.isclose(greedy_exact["alpha"], a)]
-            txt += f"; final greedy policy lands with probability {g['exact_landing'].mean():.3f}"
+            txt += (f"; final greedy policy lands with probability {g['exact_landing'].mean():.3f}"
+                    " (exact, mean over seeds)")
         ev.append(txt + (" → passes" if ok else " → fails"))
     k = sum(passed)
     if k == len(alphas):
