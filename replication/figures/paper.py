@@ -66,7 +66,7 @@ def fig2_trajectory(uav_x, uav_y, eave_x, eave_y, scenario, *, title: str | None
     norm = plt.Normalize(1, n)
     sc = colored_path(ax, uav_x, uav_y, norm=norm)
     land = None if landing_slot is None else int(landing_slot)
-    if land:
+    if land and land < n:
         ax.annotate(f"slots {land}-{n}: hovering\nat the landing point (D9)",
                     xy=scenario.landing_m, xytext=(scenario.landing_m[0] - 2,
                                                    scenario.landing_m[1] + 11),
@@ -198,7 +198,9 @@ def calibration_heatmap(agg: pd.DataFrame, chosen: dict | None = None,
                 if np.isfinite(v):
                     rgb = cmap(norm(v))[:3]
                     light = 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5
-                    ax.text(c, r, f"{v:.2f}" if abs(v) < 10 else f"{v:.0f}", ha="center",
+                    txt = (f"{v:.3f}" if m == "greedy_secrecy" else f"{v:.2f}" if abs(v) < 10
+                           else f"{v:.0f}")
+                    ax.text(c, r, txt, ha="center",
                             va="center", fontsize=6.5, color="k" if light else "w")
                 else:
                     ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False,

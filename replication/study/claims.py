@@ -107,17 +107,17 @@ def claim_c1(behaviour: pd.DataFrame) -> Claim:
         verdict, rule = REPRODUCED, f"fraction of flights showing it {frac:.3f} ≥ {C1_REPRODUCED}"
     elif frac >= C1_PARTLY and seeds_showing >= C1_SEED_SHARE * n_seeds:
         verdict, rule = PARTLY, (f"{C1_PARTLY} ≤ fraction {frac:.3f} < {C1_REPRODUCED}, and "
-                                 f"{seeds_showing} of {n_seeds} seeds show it on ≥ {C1_PARTLY:.0%} "
+                                 f"{seeds_showing} of {n_seeds} seeds show it on ≥ {100 * C1_PARTLY:.0f} % "
                                  "of their paths")
     else:
         verdict = NOT
         rule = (f"fraction {frac:.3f} < {C1_PARTLY}" if frac < C1_PARTLY else
                 f"fraction {frac:.3f} ≥ {C1_PARTLY} but only {seeds_showing} of {n_seeds} seeds "
-                f"show it on ≥ {C1_PARTLY:.0%} of their paths (< half)")
+                f"show it on ≥ {100 * C1_PARTLY:.0f} % of their paths (< half)")
     n_paths = int(behaviour.groupby("seed").size().iloc[0])
     slots = behaviour.loc[behaviour["landed"].astype(bool), "landing_slot"]
     ev = [f"{n_seeds} seeds x {n_paths} eave paths (95 % bootstrap CI over seeds)",
-          f"all three parts: {fmt_ci(ci['all'], 2)}; seeds showing it on ≥ {C1_PARTLY:.0%} of "
+          f"all three parts: {fmt_ci(ci['all'], 2)}; seeds showing it on ≥ {100 * C1_PARTLY:.0f} % of "
           f"paths: {seeds_showing} of {n_seeds}",
           f"approach ≤ 10 m: {fmt_ci(ci['approach'], 2)} (the straight line passes too)",
           f"linger ≥ 50 slots within 15 m: {fmt_ci(ci['linger'], 2)}",

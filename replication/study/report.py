@@ -104,6 +104,12 @@ def _cmp(a: float, b: float) -> str:
     return "above" if a > b else ("below" if a < b else "equal to")
 
 
+def _num(v: float, digits: int = 0) -> str:
+    """A number without a negative zero ("-0")."""
+    text = f"{v:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.0f} %" if x == 0 or x >= 0.01 else f"{100 * x:.1f} %"
 
@@ -158,7 +164,7 @@ def _terms_sentence(ctx) -> str:
     for _, r in rt.iterrows():
         terms = {k: r[k] for k in evidence.TERMS}
         top = max(terms, key=terms.get)
-        parts.append(f"α={r.alpha:g}: " + ", ".join(f"{k} {v:.0f}" for k, v in terms.items())
+        parts.append(f"α={r.alpha:g}: " + ", ".join(f"{k} {_num(v)}" for k, v in terms.items())
                      + f" (largest: {top})")
     seed = int(rt["seed"].iloc[0])
     return (f"Mean episodic return by term over the last {int(rt['episodes'].iloc[0]):,} "
@@ -176,9 +182,11 @@ def _parked_sentence(ctx) -> str:
         if p >= 0.5:
             continue
         o, q = occ.loc[a], lq.loc[a]
+        where = ("of their slots (they never land)" if o.landed == 0 else
+                 "of their slots before landing (all slots when they do not land)")
         out.append(
             f"α={a:g} (lands with probability {p:.3f}): its greedy flights spend "
-            f"{_pct(o.next_to_landing)} of their slots before landing one grid step from the "
+            f"{_pct(o.next_to_landing)} {where} one grid step from the "
             f"landing point and {_pct(o.near_gu)} within 15 m of the GU; in those neighbour "
             f"states the landing move is greedy in {_pct(q.land_is_greedy)} of cases, its mean Q "
             f"{q.q_land:.0f} (r_f = {q.r_f:g}) {_cmp(q.q_land, q.q_other)} the best other move's "
@@ -247,15 +255,23 @@ def distance_sentence(table: pd.DataFrame) -> str:
     ex = t["exact_avg_secrecy_rate"]
     base = ["online_optimum", "open_loop_optimum", "fly_hover_fly", "straight_line"]
     paper = [p for p in t.index if p.startswith("q_paper")]
-    best = max(paper, key=lambda p: ex[p])
-    b = t.loc[best]
+    feasible = [p for p in paper if t.loc[p, "exact_landing_rate"] >= C.FEASIBLE_LANDING]
+    below = [p for p in paper if ex[p] < ex["straight_line"]]
     out = ("- **Distance from the optimum of problem (9), exact.** Expected Eq. (8) over the "
            "eavesdropper's walk: " + ", ".join(f"{p} {ex[p]:.4f}" for p in base)
-           + f" bit/s/Hz. The paper's learner's best greedy policy ({best}) reaches "
-           f"{b.exact_avg_secrecy_rate:.4f} with landing probability "
-           f"{b.exact_landing_rate:.3f}: {b.exact_avg_secrecy_rate / ex['online_optimum']:.0%} "
-           f"of the online optimum and {_cmp(b.exact_avg_secrecy_rate, ex['straight_line'])} "
-           "the straight line.")
+           + " bit/s/Hz (all land with probability 1). The paper's learner's final greedy "
+           "policies (mean over seeds): " + ", ".join(
+               f"{p} {ex[p]:.4f} with P(9b) {t.loc[p, 'exact_landing_rate']:.3f}" for p in paper)
+           + f"; {len(below)} of {len(paper)} are below the straight line, and ")
+    if feasible:
+        b = max(feasible, key=lambda p: ex[p])
+        out += (f"the best that satisfies (9b) with probability ≥ {C.FEASIBLE_LANDING} ({b}) "
+                f"reaches {_pct(ex[b] / ex['online_optimum'])} of the online optimum.")
+    else:
+        out += (f"none satisfies (9b) with probability ≥ {C.FEASIBLE_LANDING}; the highest "
+                f"({max(paper, key=lambda p: ex[p])}) is "
+                f"{_pct(max(ex[p] for p in paper) / ex['online_optimum'])} of the online "
+                "optimum.")
     if "clairvoyant_optimum" in t.index:
         out += (" Knowing the whole eave path (clairvoyant, sampled only) would give "
                 f"{t.loc['clairvoyant_optimum', 'avg_secrecy_rate']:.4f}.")
@@ -263,9 +279,14 @@ def distance_sentence(table: pd.DataFrame) -> str:
               and t.loc[p, "ci_low"] <= ex[p] <= t.loc[p, "ci_high"]]
     outside = [p for p in t.index if np.isfinite(ex[p]) and p not in inside]
     n = int(t["n_paths"].max())
+    diff = (t["avg_secrecy_rate"] - ex)[np.isfinite(ex)]
     out += (f" Cross-check on {n} common sampled paths: the exact value lies inside the "
             f"sampled 95 % interval for {len(inside)} of {len(inside) + len(outside)} policies"
-            + (f" (outside: {', '.join(outside)})." if outside else "."))
+            + (f" (outside: {', '.join(outside)})" if outside else "")
+            + f"; sampled minus exact is {'positive' if (diff > 0).all() else 'negative' if (diff < 0).all() else 'of mixed sign'}"
+            f" for {'all' if (diff > 0).all() or (diff < 0).all() else 'the'} {len(diff)}, "
+            f"{_num(diff.min(), 4)} to {_num(diff.max(), 4)} (the policies share one set of "
+            "paths, so their sampling errors are correlated).")
     return out
 
 
@@ -290,6 +311,8 @@ def section_mechanism(ctx: Context) -> str:
     place = occ.merge(ge, on="alpha").merge(lq.drop(columns="r_f"), on="alpha")
     for df in (terms, place):
         df["alpha"] = [f"{a:g}" for a in df["alpha"]]
+    num = terms.select_dtypes("number").columns
+    terms[num] = terms[num].where(terms[num].abs() >= 0.05, 0.0)
     return "\n".join([
         "## What the paper's learner optimises, measured", "",
         f"Reward terms of Eqs. (16)-(17), mean per episode over the last "
@@ -352,9 +375,9 @@ def section_calibration(ctx: Context) -> str:
            f"**these overlap the seeds of reported runs: {overlap}**.")
         + " Rule (`replication/study/calibration.py`): the highest mean fraction of greedy "
         "flights showing the Fig. 2 behaviour (D21); if no setting shows it, the highest greedy "
-        f"secrecy rate among settings landing on ≥ {calibration.MIN_LANDING:.0%} of paths.", "",
+        f"secrecy rate among settings landing on ≥ {_pct(calibration.MIN_LANDING)} of paths.", "",
         f"Result: {o['n_landing']} of {o['n_settings']} settings land on ≥ "
-        f"{calibration.MIN_LANDING:.0%} of greedy paths, {o['n_behaviour']} show the Fig. 2 "
+        f"{_pct(calibration.MIN_LANDING)} of greedy paths, {o['n_behaviour']} show the Fig. 2 "
         f"behaviour on at least one path. Chosen by the {o['branch']} step: (ζ, η, q0) = "
         f"{fmt(chosen_v)}, behaviour on {best.behaviour:.1%} of its greedy paths, greedy "
         f"secrecy rate {best.greedy_secrecy:.4f} bit/s/Hz, landing rate "
