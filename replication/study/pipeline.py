@@ -45,8 +45,7 @@ from .runs import ROOT, run_path
 from .stored_comparison import build_comparison
 
 NOTEBOOKS = ("calibration", "fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate",
-             "ablation",
-             "comparison", "report")
+             "ablation", "comparison", "report")
 TRAINING = ("fig2", "fig3_fig4", "extensions")
 
 

@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from . import calibration, claims as C, evidence, runs
+from . import ablation_report, calibration, claims as C, evidence, runs
 from .. import experiments
 from ..config import LearningConfig, RewardConfig
 from ..model import optimum
@@ -242,6 +242,10 @@ def summary_markdown(ctx: Context) -> str:
         lines.append(f"- **{c.id} ({c.figure}) — {c.verdict}.** The paper: {c.statement}. "
                      f"Rule: {c.rule}." + (f" {why}" if why else ""))
     lines.append(distance_sentence(comparison(ctx)))
+    solved = ablation_report.summary_sentence(runs.ablation_tables(ctx)["table"])
+    if solved:
+        lines.append(f"- **What it takes to solve problem (9).** {solved} (section \"What it "
+                     "takes for Q-learning to solve problem (9)\").")
     return "\n".join(lines)
 
 
@@ -397,9 +401,16 @@ FIGURES = [("fig2", "Fig. 2: greedy trajectory (canonical seed, first evaluation
            ("fig3", "Fig. 3: mean episodic reward per 1000 episodes"),
            ("fig4", "Fig. 4: average secrecy rate per 1000 episodes and greedy"),
            ("optimal_vs_learned", "optimal vs learned trajectories on one eave path"),
-           ("secrecy_maps", "where hovering pays: R_sec over the plane")]
+           ("secrecy_maps", "where hovering pays: R_sec over the plane"),
+           ("sample_efficiency", "exact greedy rate vs training episodes (ablation)")]
 NOTEBOOK_NAMES = ("fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate", "calibration",
-                  "comparison", "report")
+                  "comparison", "ablation", "report")
+
+
+def section_ablation(ctx: Context) -> str:
+    ab = runs.ablation_tables(ctx)
+    return ablation_report.section(ab["table"], ab["curve"], ab["references"],
+                                   _rel(ctx.figures / "sample_efficiency.png", ctx.out))
 
 
 def section_figures(ctx: Context) -> str:
@@ -434,6 +445,7 @@ SECTIONS: list[tuple[str, Callable[[Context], str]]] = [
     ("claims", section_claims),
     ("mechanism", section_mechanism),
     ("comparison", section_comparison),
+    ("ablation", section_ablation),
     ("calibration", section_calibration),
     ("figures", section_figures),
     ("recordings", section_recordings),
