@@ -21,7 +21,8 @@ from ..errors import RunFailed, UserError, os_error_text
 
 #: Modules that contribute subcommands, in help order.
 COMMAND_MODULES = ["replication.cli.train", "replication.cli.compare",
-                   "replication.cli.figures", "replication.cli.view"]
+                   "replication.cli.sweep", "replication.cli.figures",
+                   "replication.cli.view"]
 
 
 def json_text(obj) -> str:
