@@ -9,9 +9,13 @@ Steps (each skipped when its output already exists for the same inputs):
    experiment definition is recomputed (and says so); any episode or evaluation a dataset
    does not store is replayed exactly when read (:mod:`replication.storage.replay`);
 3. the policy comparison (baselines, exact optima, learners) -> ``<data>/compare/``;
-4. the notebooks, executed with nbclient into ``<out>/report/*.ipynb`` and ``*.html``; they
+4. the scenario sweep (``experiments/sensitivity.toml``, :mod:`replication.study.sweep`) ->
+   ``<data>/sweep/table.csv`` (every task cached under ``<data>/sweep/cache/``, so a rerun
+   only reads them), its figures ``<out>/figures/sweep_*.png`` and its report section
+   ``<out>/SWEEP.md`` (:func:`replication.study.sweep_section.beyond_sec_iv`);
+5. the notebooks, executed with nbclient into ``<out>/report/*.ipynb`` and ``*.html``; they
    write the figures into ``<out>/figures/``;
-5. ``<out>/REPLICATION.md`` from :mod:`replication.study.report`.
+6. ``<out>/REPLICATION.md`` from :mod:`replication.study.report`.
 """
 
 from __future__ import annotations
@@ -108,6 +112,23 @@ def ensure_comparison(data: Path, quick: bool, jobs: int | None) -> None:
     build_comparison(data, quick=quick, jobs=jobs)
 
 
+def ensure_sweep(data: Path, out: Path, quick: bool, jobs: int | None) -> None:
+    from . import sweep
+    from .runs import Context
+    from .sweep_section import beyond_sec_iv
+
+    spec = sweep.load_spec(None, quick=quick)
+    log(f"sweep: {len(spec.scenarios)} scenarios, {len(sweep.task_list(spec))} tasks")
+    res = sweep.run_sweep(spec, data / "sweep", jobs=jobs, figures=False)
+    log(f"sweep: {res.computed} computed, {res.cached} cached, {len(res.failures)} failed")
+    if res.failures:
+        raise PipelineError(f"{len(res.failures)} sweep task(s) failed, first: "
+                            f"{res.failures[0]} (rerun to retry only those)")
+    sweep.save_figures(res.table, out / "figures")
+    with atomic_open(out / "SWEEP.md", "w") as f:
+        f.write(beyond_sec_iv(Context(data, out, quick)))
+
+
 def _execute_notebook(name: str, report: Path) -> Path:
     nb = nbformat.read(ROOT / "notebooks" / f"{name}.ipynb", as_version=4)
     t0 = time.perf_counter()
@@ -164,6 +185,7 @@ def run(data: Path, out: Path, quick: bool = False, jobs: int | None = None,
     for name in TRAINING:
         step(name, ensure_training, name, data, quick, jobs)
     step("comparison", ensure_comparison, data, quick, jobs)
+    step("sweep", ensure_sweep, data, out, quick, jobs)
     if notebooks:
         step("notebooks", execute_notebooks, data, out, quick, NOTEBOOKS, jobs)
     path = write_report(data, out, quick)
