@@ -21,7 +21,8 @@ LANDS = 0.99  # "lands": at least this landing probability
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:.0f} %"
+    """Percent, one decimal below 10 % in magnitude (so that 0.4 % is not printed as 0 %)."""
+    return f"{100 * x:.1f} %" if abs(100 * x) < 9.95 else f"{100 * x:.0f} %"
 
 
 def _num(x: float) -> str:
@@ -161,7 +162,7 @@ def sweep_section(table: pd.DataFrame, figures: dict[str, str] | None = None,
                                       for f in factors) + ".")
     if len(seeds):
         intro += (f" The learners ({', '.join(learners)}) were trained "
-                  f"{'/'.join(str(int(e)) for e in episodes)} episodes from "
+                  f"{'/'.join(f'{int(e):,}' for e in episodes)} episodes from "
                   f"{int(seeds.min())}{'' if seeds.min() == seeds.max() else '-' + str(int(seeds.max()))}"
                   " seeds each per scenario and scored exactly (E[Eq. (8)] and the landing "
                   "probability by propagating the eave's random walk)")
