@@ -11,13 +11,16 @@ training, no file reading); the notebooks load data, call one and :func:`save` i
 | ``trajectories_figure``  | :mod:`.comparison` | optimal and learned flights on one eave path |
 | ``secrecy_maps``         | :mod:`.comparison` | R_sec over the plane, and its expectation |
 | ``comparison_bars``      | :mod:`.comparison` | the comparison table with intervals |
+| ``sweep_rate_vs_time``   | :mod:`.sweep`   | secrecy rate vs flight time per policy (scenario sweep) |
+| ``sweep_gap_closed``     | :mod:`.sweep`   | gap closed per factor, the learners (scenario sweep) |
 """
 
 from .common import save
 from .comparison import comparison_bars, secrecy_maps, trajectories_figure
+from .sweep import sweep_gap_closed, sweep_rate_vs_time
 from .paper import (calibration_heatmap, fig2_paths, fig2_trajectory, fig3_episode_rewards,
                     fig4_secrecy_rate)
 
 __all__ = ["calibration_heatmap", "comparison_bars", "fig2_paths", "fig2_trajectory",
-           "fig3_episode_rewards", "fig4_secrecy_rate", "save", "secrecy_maps",
-           "trajectories_figure"]
+           "fig3_episode_rewards", "fig4_secrecy_rate", "save", "secrecy_maps", "sweep_gap_closed",
+           "sweep_rate_vs_time", "trajectories_figure"]

@@ -50,7 +50,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import RunConfig, check_memory
-from ..errors import ConfigError, UserError
+from ..errors import ConfigError
 from ..learning.variant import SOLVER, Variant, exact_outcome, train_variant
 from ..model import optimum
 from ..model.mdp import build_tables, sample_eave_paths
