@@ -130,7 +130,8 @@ def test_altered_evaluation_is_refused(tmp_path, monkeypatch):
 def test_unknown_format_version_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(metadata, "FORMAT_VERSION", "99")
     p = record_run(small_config(50), tmp_path, rrd=False)["path"]
-    with pytest.raises(DatasetError, match="format version '99' is not readable"):
+    with pytest.raises(DatasetError,
+                       match="format version '99'; this version of replication reads version '2'"):
         data.load_episodes(p)
 
 
