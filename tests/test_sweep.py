@@ -285,6 +285,8 @@ def test_section_sentences_follow_the_table():
     # paper: mean 0.085 < 0.1 at T = 100, 0.11 > 0.1 at T = 200; runs below: 3 of 4
     assert "is below the straight line in 1 of 2 scenarios (mean over seeds) and in 3 of 4" in md
     assert "below only at the base scenario" in md
+    assert ("Of the 1 scenarios where it is at or above the straight line, its greedy policy "
+            "lands with probability at least 0.99 in none of the 1" in md)
     # solver gaps: (0.195-0.1)/0.1 = 95 % at 100, (0.21-0.1)/0.2 = 55 % at 200
     assert "at least 90 % of the gap from the straight line to the online optimum in 1 of 2" in md
     assert "the least it closes is 55 % (T [s] = 200), the most 95 % (the base scenario)" in md

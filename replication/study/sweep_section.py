@@ -106,13 +106,21 @@ def _learner_sentences(v: _View, policy: str, scen: list[str]) -> list[str]:
         text += (f"; it is below only at {v.listing(below)}" if len(below) <= len(above) else
                  f"; it is at or above it only at {v.listing(above)}")
     out.append(text + ".")
+    land = v.land.loc[scen, policy]
+    at_least = [s for s in scen if s not in below]
+    if at_least:
+        landing = [s for s in at_least if land[s] >= LANDS]
+        out.append(f"Of the {len(at_least)} scenarios where it is at or above the straight "
+                   f"line, its greedy policy lands with probability at least {LANDS:g} in "
+                   f"{_count(len(landing), len(at_least))}" +
+                   (f" (it does not at {v.listing([s for s in at_least if s not in landing])})"
+                    if 0 < len(landing) < len(at_least) else "") + ".")
     gap = v.gap.loc[scen, policy]
     lo, hi = _extremes(gap)
     solved = [s for s in scen if gap[s] >= SOLVED]
     out.append(f"It closes at least {_pct(SOLVED)} of the gap from the straight line to the "
                f"online optimum in {_count(len(solved), n)} scenarios; the least it closes is "
                f"{_pct(gap[lo])} ({v.where(lo)}{', i.e. below the straight line' if gap[lo] < 0 else ''}), the most {_pct(gap[hi])} ({v.where(hi)}).")
-    land = v.land.loc[scen, policy]
     lands = [s for s in scen if land[s] >= LANDS]
     worst = land.idxmin()
     text = (f"Its greedy policy lands with probability at least {LANDS:g} in "
