@@ -187,30 +187,30 @@ def _build(cls, data: Any, prefix: str):
 def _coerce(value: Any, hint: Any, where: str):
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true/false, got {value!r}")
+            raise ConfigError(f"{where}: expected true/false, got {_short(value)}")
         return value
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            raise ConfigError(f"{where}: expected an integer, got {_short(value)}")
         return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
+            raise ConfigError(f"{where}: expected a number, got {_short(value)}")
         try:
             value = float(value)
         except OverflowError:  # an integer beyond the float range
             raise ConfigError(f"{where}: must be finite, got an integer of "
                               f"{value.bit_length()} bits") from None
         if not math.isfinite(value):
-            raise ConfigError(f"{where}: must be finite, got {value!r}")
+            raise ConfigError(f"{where}: must be finite, got {_short(value)}")
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
+            raise ConfigError(f"{where}: expected a string, got {_short(value)}")
         return value
     if hint == tuple[float, float]:
         if not isinstance(value, (list, tuple)) or len(value) != 2:
-            raise ConfigError(f"{where}: expected a pair [x, y], got {value!r}")
+            raise ConfigError(f"{where}: expected a pair [x, y], got {_short(value)}")
         return tuple(_coerce(v, float, where) for v in value)
     raise ConfigError(f"{where}: unsupported type {hint}")  # pragma: no cover
 
