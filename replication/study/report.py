@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from . import ablation_report, calibration, claims as C, evidence, runs
+from . import ablation_report, calibration, claims as C, evidence, runs, sweep_section
 from .. import experiments
 from ..config import LearningConfig, RewardConfig
 from ..model import optimum
@@ -402,7 +402,9 @@ FIGURES = [("fig2", "Fig. 2: greedy trajectory (canonical seed, first evaluation
            ("fig4", "Fig. 4: average secrecy rate per 1000 episodes and greedy"),
            ("optimal_vs_learned", "optimal vs learned trajectories on one eave path"),
            ("secrecy_maps", "where hovering pays: R_sec over the plane"),
-           ("sample_efficiency", "exact greedy rate vs training episodes (ablation)")]
+           ("sample_efficiency", "exact greedy rate vs training episodes (ablation)"),
+           ("sweep_rate_vs_T", "scenario sweep: secrecy rate vs flight time T"),
+           ("sweep_gap_closed", "scenario sweep: gap closed per factor")]
 NOTEBOOK_NAMES = ("fig2_trajectory", "fig3_episode_rewards", "fig4_secrecy_rate", "calibration",
                   "comparison", "ablation", "report")
 
@@ -446,6 +448,7 @@ SECTIONS: list[tuple[str, Callable[[Context], str]]] = [
     ("mechanism", section_mechanism),
     ("comparison", section_comparison),
     ("ablation", section_ablation),
+    ("beyond", sweep_section.beyond_sec_iv),
     ("calibration", section_calibration),
     ("figures", section_figures),
     ("recordings", section_recordings),
