@@ -13,7 +13,8 @@ from ..errors import ConfigError
 FORMAT = "replication-run"
 #: Version 2: the config is also stored as the attachment ``config.json`` (CRC-covered); no
 #: /episode message for an episode without step arrays (its summary is in /episode_summary);
-#: ``eval_steps`` = none stores evaluations without step arrays. Readers refuse version 1.
+#: ``eval_steps`` = none stores evaluations without step arrays and no Q snapshots (both only
+#: speed up a replay). Readers refuse version 1.
 FORMAT_VERSION = "2"
 PROFILE = "replication"
 LIBRARY = f"replication-{__version__}"

@@ -80,7 +80,9 @@ class Recorder:
         self.total = cfg.learning.episodes
         self.every = cfg.experiment.eval_every
         self.segment = segment_episodes(cfg, tables)
-        self.snap_every = snapshot_every(cfg, tables)
+        # Q snapshots only speed up the replay of evaluations: a run that stores no evaluation
+        # step arrays (eval_steps = none) stores no snapshots either (format 2)
+        self.snap_every = snapshot_every(cfg, tables) if eval_steps == "all" else 0
         self.state: TrainState | None = None
         self.seg_start = 0
         self.summaries: dict[str, list[np.ndarray]] = {k: [] for k in SUMMARY_FIELDS}

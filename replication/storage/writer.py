@@ -39,7 +39,7 @@ Metadata record ``run``: ``format``, ``format_version``, ``config`` (resolved Ru
 same bytes as the metadata ``config``: an attachment carries a CRC, a metadata record does not,
 so readers verify the metadata copy against it; format version 2), ``qtable/final.npy`` and snapshots
 ``qtable/episode-<E:07d>.npy`` (Q after E episodes, every ``snapshot_every`` episodes; none for the
-time-aware Q); a Q-table larger than 8 MiB is stored zstd-compressed as ``*.npy.zst``.
+time-aware Q, and none with ``eval_steps`` = none, whose replays start from episode 0); a Q-table larger than 8 MiB is stored zstd-compressed as ``*.npy.zst``.
 
 Writing order and resuming
 --------------------------
