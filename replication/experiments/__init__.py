@@ -1,7 +1,9 @@
 """Experiment definitions: one TOML file per experiment in this folder.
 
-A file has ``description``, ``seeds``, an optional ``canonical_seed`` (the run that logs every
-step; the other seeds log per-episode summaries), ``[base.<section>]`` tables overriding the
+A file has ``description``, ``seeds``, an optional ``canonical_seed`` (the run that stores
+per-slot arrays: of every episode, or of those ``canonical_log_steps`` names, e.g.
+``"every:100"``; the other seeds store per-episode summaries, and every episode is replayed
+exactly when read), ``[base.<section>]`` tables overriding the
 default :class:`~replication.config.RunConfig`, an optional ``[grid]`` table of
 ``"section.field" = [values]`` (the Cartesian product is run for every seed), optional
 ``[variants.<name>.<section>]`` tables (each variant's overrides are applied on top of the base;
@@ -19,6 +21,7 @@ from typing import Any
 
 from ..config import RunConfig
 from ..errors import ConfigError
+from ..storage.format import parse_log_steps
 
 NAMES = ("calibration", "fig2", "fig3_fig4", "extensions")
 
@@ -32,6 +35,9 @@ class RunSpec:
     seed: int
     canonical: bool
     variant: str = ""
+    log_steps: str = "none"
+    """Per-slot arrays the dataset stores (``all``, ``every:K``, ``none``); every other episode
+    is replayed exactly when read."""
 
     @property
     def name(self) -> str:
@@ -72,6 +78,8 @@ def load(name: str, quick: bool = False) -> Experiment:
     grid = dict(spec.get("grid", {}))
     seeds = list(spec["seeds"])
     canonical = spec.get("canonical_seed")
+    canonical_steps = spec.get("canonical_log_steps", "all")
+    parse_log_steps(canonical_steps)
     if quick:
         q = spec.get("quick", {})
         seeds = list(q.get("seeds", seeds))
@@ -97,6 +105,7 @@ def load(name: str, quick: bool = False) -> Experiment:
                 changes.setdefault("experiment", {}).update(
                     {"name": name, "run": run_name(gv, seed, variant), "seed": seed})
                 cfg = base_cfg.replace(**changes)
-                runs.append(RunSpec(cfg, gv, seed, canonical is not None and seed == canonical,
-                                    variant))
+                is_canonical = canonical is not None and seed == canonical
+                runs.append(RunSpec(cfg, gv, seed, is_canonical, variant,
+                                    canonical_steps if is_canonical else "none"))
     return Experiment(name, spec.get("description", ""), tuple(runs), keys, quick)

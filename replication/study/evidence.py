@@ -7,7 +7,7 @@ decides a verdict (that is :mod:`.claims`).
 * :func:`greedy_exact`: each run's final greedy policy (Eq. (14), ties to the lowest index, D12)
   evaluated exactly over the eave's walk: E[Eq. (8)] and P(9b)
   (:func:`replication.model.optimum.policy_expectation`);
-* :func:`reward_terms`: the late-training episodic return of the canonical (fully logged) runs
+* :func:`reward_terms`: the late-training episodic return of the canonical runs (steps stored or replayed exactly)
   split into the terms of Eqs. (16)-(17): R_sec, ζ/d_u, r_l, r_pen, r_f, recomputed from the
   logged positions with the MDP tables and checked against the logged reward;
 * :func:`greedy_occupancy`: where the final greedy flights spend the slots before landing (or
@@ -111,7 +111,7 @@ def split_rewards(tables: Tables, cfg, steps: dict) -> pd.DataFrame:
 @lru_cache(maxsize=8)
 def reward_terms(ctx: Context, name: str = "fig3_fig4", last: int = 10_000) -> pd.DataFrame:
     """Mean per-episode reward terms over the last ``last`` training episodes of each α's
-    canonical (fully logged) run: one row per alpha with :data:`TERMS`, ``logged``, ``seed`` and
+    canonical run (steps stored or replayed exactly): one row per alpha with :data:`TERMS`, ``logged``, ``seed`` and
     ``episodes`` (how many were averaged)."""
     rows = []
     for spec, p in experiment_runs(ctx, name):

@@ -43,7 +43,7 @@ from . import ablation, calibration
 from .. import experiments
 from ..errors import DatasetError, PipelineError
 from ..storage.atomic import atomic_open, digest, is_current, mark_current
-from ..storage.reader import load_config
+from ..storage.reader import load_config, run_info
 from ..storage.writer import record_run
 from .parallel import default_jobs, pmap
 from .report import write_readme_summary, write_report
@@ -77,25 +77,30 @@ def ensure_calibration(data: Path, quick: bool, jobs: int | None) -> pd.DataFram
 def _record(args) -> dict:
     spec, data = args
     cfg = spec.config
-    # Footprint: only the canonical run of an experiment stores the per-slot arrays of every
-    # episode and evaluation, and a .rrd; the other runs store summaries and evaluation scalars,
-    # and any of their episodes or evaluations is replayed exactly on demand
-    # (:mod:`replication.storage.replay`; ``replication view`` builds the recording).
-    logged = "all" if spec.canonical else "none"
-    return record_run(cfg, run_path(data, cfg).parent, log_steps=logged, eval_steps=logged,
-                      force=True, rrd=spec.canonical)
+    # Footprint: only the canonical run of an experiment stores per-slot arrays (of the episodes
+    # its experiment's canonical_log_steps names, and of every evaluation) and a .rrd; the other
+    # runs store summaries and evaluation scalars. Any episode or evaluation a dataset does not
+    # store is replayed exactly on demand (:mod:`replication.storage.replay`).
+    return record_run(cfg, run_path(data, cfg).parent, log_steps=spec.log_steps,
+                      eval_steps="all" if spec.canonical else "none", force=True,
+                      rrd=spec.canonical)
 
 
 def stale_runs(exp: experiments.Experiment, data: Path) -> list[experiments.RunSpec]:
-    """Runs whose dataset is missing, unreadable, or was made from a different config."""
+    """Runs whose dataset is missing, unreadable, or was made from a different config or with
+    another storage layout (format version, log_steps, eval_steps)."""
     todo = []
     for spec in exp.runs:
         p = run_path(data, spec.config)
         if p.exists():
             try:
-                if load_config(p) == spec.config:
+                info = run_info(p)
+                layout = (info.get("log_steps"), info.get("eval_steps"))
+                want = (spec.log_steps, "all" if spec.canonical else "none")
+                if load_config(p) == spec.config and layout == want:
                     continue
-                log(f"{p}: stored config differs from the experiment definition; recomputing")
+                log(f"{p}: stored config or layout {layout} differs from the experiment "
+                    f"definition {want}; recomputing")
             except DatasetError as exc:
                 log(f"{p}: unreadable ({exc}); recomputing")
         todo.append(spec)
@@ -108,7 +113,7 @@ def ensure_training(name: str, data: Path, quick: bool, jobs: int | None) -> Non
     if not todo:
         log(f"{name}: all {len(exp.runs)} datasets up to date")
         return
-    todo.sort(key=lambda s: not s.canonical)  # the long, fully logged runs first
+    todo.sort(key=lambda s: not s.canonical)  # the long, logged runs first
     log(f"{name}: training {len(todo)} of {len(exp.runs)} runs")
     pmap(_record, [(s, data) for s in todo], jobs=jobs, desc=name,
          weights=[s.config.learning.episodes * (3 if s.canonical else 1) for s in todo])

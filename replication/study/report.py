@@ -168,7 +168,7 @@ def _terms_sentence(ctx) -> str:
                      + f" (largest: {top})")
     seed = int(rt["seed"].iloc[0])
     return (f"Mean episodic return by term over the last {int(rt['episodes'].iloc[0]):,} "
-            f"training episodes (seed {seed}, fully logged): " + "; ".join(parts) + ".")
+            f"training episodes (seed {seed}; per-slot arrays stored or replayed exactly): " + "; ".join(parts) + ".")
 
 
 def _parked_sentence(ctx) -> str:
@@ -321,9 +321,10 @@ def section_mechanism(ctx: Context) -> str:
     return "\n".join([
         "## What the paper's learner optimises, measured", "",
         f"Reward terms of Eqs. (16)-(17), mean per episode over the last "
-        f"{int(rt['episodes'].iloc[0]):,} training episodes of each α's fully logged run "
-        f"(seed {int(rt['seed'].iloc[0])}), recomputed from the logged positions with the MDP "
-        "tables (they add up to the logged return, which is checked):", "",
+        f"{int(rt['episodes'].iloc[0]):,} training episodes of each α's canonical run "
+        f"(seed {int(rt['seed'].iloc[0])}; per-slot arrays stored or replayed exactly), "
+        "recomputed from the positions with the MDP tables (they add up to the stored return, "
+        "which is checked):", "",
         dataframe_markdown(terms, ".1f"), "",
         "Final greedy policies, every seed (fig3_fig4 runs): where the flights spend their slots "
         "before landing (fractions; all slots when they never land), their exact E[Eq. (8)] and "
