@@ -35,6 +35,7 @@ def sweep_rate_vs_time(table: pd.DataFrame, factor: str = "flight_time"):
     if t.empty:
         return None
     fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
+    flagged = False
     for i, policy in enumerate(dict.fromkeys(t["policy"])):
         st = _stats(t[t["policy"] == policy], "avg_secrecy_rate")
         name = NAMES.get(policy, policy)
@@ -44,8 +45,18 @@ def sweep_rate_vs_time(table: pd.DataFrame, factor: str = "flight_time"):
         if (st["max"] > st["min"]).any():
             ax.fill_between(st.index, st["min"], st["max"], color=line.get_color(), alpha=0.2,
                             lw=0)
+        land = t[t["policy"] == policy].groupby("level")["landing_probability"].mean()
+        bad = land[land < 0.99].index
+        if len(bad):  # a rate earned without landing violates (9b)
+            ax.plot(bad, st.loc[bad, "mean"], ls="none", marker="x", ms=9, color="k", zorder=5)
+            flagged = True
+    if flagged:
+        ax.plot([], [], ls="none", marker="x", ms=9, color="k",
+                label="lands with probability < 0.99 (violates (9b))")
     ax.set_xlabel(t["factor_label"].iloc[0])
     ax.set_ylabel("average secrecy rate, Eq. (8) [bit/s/Hz]")
+    ax.set_title("Exact E[Eq. (8)] (clairvoyant: sampled mean); learners: mean over seeds, "
+                 "band the range", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return fig
@@ -83,4 +94,7 @@ def sweep_gap_closed(table: pd.DataFrame, policies=("paper_learner", "solver")):
     for ax in list(axes.flat)[len(factors):]:
         ax.set_visible(False)
     axes.flat[0].legend(fontsize=8)
+    n_seeds = int(table.groupby(["factor", "level", "policy"])["seed"].nunique().max())
+    fig.suptitle(f"Gap closed per factor: markers the mean over {n_seeds} seeds (exact scores), "
+                 "bars the range over seeds; dotted: the Sec. IV level", fontsize=10)
     return fig
