@@ -57,13 +57,20 @@ def reference(tmp_path_factory):
     return refs
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_and_wait_for_checkpoint(cmd, part: Path, hold: Path, sig: int) -> subprocess.Popen:
     """Start the run with the test hook that holds it after its first checkpoint
     (:data:`replication.storage.checkpoint.HOLD_ENV`), wait for that observable state, then
     send ``sig``: no race with a run that finishes first, however busy the machine."""
     env = {**os.environ, HOLD_ENV: str(hold)}
+    # A shell starts background jobs with SIGINT ignored, and an ignored signal stays ignored
+    # across exec (Python then installs no KeyboardInterrupt handler): give the run the
+    # default disposition, as a terminal would.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env)
+                            env=env, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 300
     while not hold.exists():
         assert proc.poll() is None, proc.communicate()
