@@ -8,7 +8,6 @@ file.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import json
 import os

@@ -28,7 +28,7 @@ import zstandard
 from . import replay, schema
 from .. import __version__
 from ..config import RunConfig
-from ..errors import ConfigError, DatasetError
+from ..errors import DatasetError
 from .format import (EVALUATION_COLUMNS, NS_PER_EPISODE, QTABLE_FINAL, STEP_ARRAYS,
                      SUMMARY_COLUMNS, TOPIC_EPISODE, TOPIC_EVALUATION, TOPIC_SUMMARY)
 from .mcap_file import (RunFile, alloc, episode_list, map_chunks, open_run, run_decoder,

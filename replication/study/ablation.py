@@ -13,24 +13,26 @@ with both references exact. Intervals are 95 % bootstrap CIs over seeds
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
+from .comparison import comparison_paths
 from .executor import run_tasks, versioned
 from .metrics import bootstrap_ci
 from ..config import RunConfig
 from ..errors import ConfigError, RunFailed
 from ..learning.variant import SOLVER, Variant, exact_outcome, train_variant
 from ..model import optimum
-from ..model.mdp import build_tables, sample_eave_paths
+from ..model.mdp import build_tables
+from ..storage.atomic import atomic_open
+from .stored_comparison import PATH_SEED
 
-CLAIRVOYANT_PATHS = 1000
-CLAIRVOYANT_SEED = 12345  #: the common eave paths of the comparison (stored_comparison.PATH_SEED)
+CLAIRVOYANT_PATHS = 1000  #: the comparison's common eave paths (seed stored_comparison.PATH_SEED)
 ROW_COLUMNS = ("row", "what", "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
                "min_landing_rate", "gap_closed", "gap_ci_low", "gap_ci_high", "n_seeds",
                "episodes")
@@ -97,8 +99,7 @@ def references(cfg: RunConfig) -> dict:
     t = build_tables(cfg)
     straight = optimum.trajectory_expectation(t, optimum.straight_line(t, 1)[0])
     online = optimum.online_optimum(t).expected_average(t)
-    rng = np.random.default_rng(np.random.SeedSequence(CLAIRVOYANT_SEED).spawn(3)[2])
-    paths = sample_eave_paths(t, CLAIRVOYANT_PATHS, rng)
+    paths = comparison_paths(t, CLAIRVOYANT_PATHS, PATH_SEED)
     clair = float(optimum.clairvoyant_optimum(t, paths)[1].mean())
     return {"straight_line": straight, "online_optimum": online, "clairvoyant_optimum": clair}
 
@@ -158,10 +159,6 @@ def run_sample_efficiency(cfg: RunConfig, plan: Plan, cache, jobs=None, schedule
 def build(data, quick: bool = False, jobs=None, scheduler=None) -> dict:
     """Compute (or reuse from the task cache) the ablation and the sample-efficiency curve;
     write ``<data>/ablation/{table,per_seed,sample_efficiency}.csv`` and ``references.json``."""
-    import json
-
-    from ..storage.atomic import atomic_open
-
     out = Path(data) / "ablation"
     cfg = RunConfig()  # the Sec. IV scenario with the calibrated defaults (D3-D5)
     plan = load_plan(quick)

@@ -9,7 +9,6 @@ more than ``NEGLIGIBLE_GAP`` = 0.01 and its 95 % interval excludes the reference
 
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 
 TARGET_GAP = 0.9

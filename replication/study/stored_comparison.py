@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import experiments
-from ..config import RunConfig
 from ..errors import DatasetError
 from ..learning.learners import LEARNERS, Learner, train_learner
 from ..storage.atomic import atomic_open, digest, is_current, mark_current
