@@ -33,13 +33,38 @@ def test_variant_jit_equals_python_twin():
     tables = build_tables(cfg)
     env = general.make_env(tables)
     par = SOLVER.params(cfg, 40)
+    kern = general.compiled(general.structure(par, False))
     out = []
-    for fn in (general.train_variant_chunk, python_twin(general.train_variant_chunk)):
+    for fn in (kern, python_twin(kern)):
         q = np.zeros((1, tables.n_uav, tables.n_eave, 5))
         nv = np.zeros(q.shape, np.int32)
         rng = np.random.default_rng(3)
         avg, landed, steps = np.zeros(40), np.zeros(40, bool), np.zeros(40, np.int32)
         xi = fn(q, nv, env, par, rng, 1.0, 40, avg, landed, steps)
+        out.append((q, nv, avg, landed, steps, xi))
+    for a, b in zip(*out):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("variant", [SOLVER, Variant(mask=True, landing_mode=1, c_rd=0.0,
+                                                          eta=0.0, r_pen=0.0, w_sec=100.0)])
+def test_kernel_specialisation_changes_no_value(variant):
+    """The kernel compiled for a learner's Structure skips reward terms of weight 0 and unused
+    branches; the kernel compiled with every term and branch present gives the same run."""
+    cfg = small_config(300)
+    tables = build_tables(cfg)
+    env = general.make_env(tables)
+    par = variant.params(cfg, 300)
+    lean = general.structure(par, False)
+    full = lean._replace(has_rd=True, has_pbs=True, has_rl=True, has_pen=True)
+    assert lean != full
+    out = []
+    for st in (lean, full):
+        q = np.zeros((1, tables.n_uav, tables.n_eave, 5))
+        nv = np.zeros(q.shape, np.int32)
+        avg, landed, steps = np.zeros(300), np.zeros(300, bool), np.zeros(300, np.int32)
+        xi = general.compiled(st)(q, nv, env, par, np.random.default_rng(5), 1.0, 300, avg,
+                                  landed, steps)
         out.append((q, nv, avg, landed, steps, xi))
     for a, b in zip(*out):
         assert np.array_equal(a, b)

@@ -25,10 +25,18 @@ point is an ordinary point).
 
 **Step size** (``alpha_mode``): 0 constant α; 1 ``max(α, n^-ω)`` with n the visits of the
 state-action pair (counts in ``NV``), tabulated in ``alpha_tab``.
+
+**Specialisation**: the choices that change which code runs (the mask, the landing mode, the
+step-size mode, the slot axis, which reward terms have a non-zero weight; :class:`Structure`)
+are compile-time constants of one kernel per combination (:func:`compiled`), so a learner does not
+pay for branches and terms it does not use; the numbers (weights, γ, α, the ξ schedule) stay
+arguments. Every specialisation computes the same values as the kernel with every term present
+(a test checks it). ``benchmarks/bench_training.py`` times SOLVER's against the paper's kernel.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numba
@@ -115,14 +123,13 @@ def _bits(mbits, st, u, left):
 
 @numba.njit(inline="always", **JIT)
 def _row(Q, t, u, e, mbits, st, use_mask, left):
-    """(best, first argmax, count of maxima, number allowed) over the allowed actions of row
-    (t, u, e); 'left' = slots left after the move. Branch-free selects, N_ACT = 5 unrolled."""
+    """(best, first argmax, count of maxima) over the allowed actions of row (t, u, e); 'left'
+    = slots left after the move. Branch-free selects, N_ACT = 5 unrolled."""
     q0 = Q[t, u, e, 0]
     q1 = Q[t, u, e, 1]
     q2 = Q[t, u, e, 2]
     q3 = Q[t, u, e, 3]
     q4 = Q[t, u, e, 4]
-    nal = 5
     if use_mask:
         b = _bits(mbits, st, u, left)
         q0 = q0 if b & 1 else -np.inf
@@ -130,7 +137,6 @@ def _row(Q, t, u, e, mbits, st, use_mask, left):
         q2 = q2 if b & 4 else -np.inf
         q3 = q3 if b & 8 else -np.inf
         q4 = q4 if b & 16 else -np.inf
-        nal = (b & 1) + ((b >> 1) & 1) + ((b >> 2) & 1) + ((b >> 3) & 1) + ((b >> 4) & 1)
     best = max(max(max(q0, q1), max(q2, q3)), q4)
     arg = 4
     arg = 3 if q3 == best else arg
@@ -139,7 +145,7 @@ def _row(Q, t, u, e, mbits, st, use_mask, left):
     arg = 0 if q0 == best else arg
     cnt = (int(q0 == best) + int(q1 == best) + int(q2 == best) + int(q3 == best)
            + int(q4 == best))
-    return best, arg, cnt, nal
+    return best, arg, cnt
 
 
 @numba.njit(inline="always", **JIT)
@@ -157,163 +163,206 @@ def _kth(Q, t, u, e, mbits, st, use_mask, left, k, tied, best):
     return 0
 
 
-@numba.njit(**JIT)
-def train_variant_chunk(Q, NV, env, par, rng, xi, n_episodes, out_avg, out_landed, out_steps):
-    """n_episodes of generalised Q-learning, updating Q (T, U, E, 5) in place (T = 1: time-free,
-    T = N-1: slot index in the state). NV: visit counts, same shape (used if alpha_mode == 1).
-    Returns xi after the last schedule step."""
-    n_slots = env.n_slots
-    time_aware = Q.shape[0] > 1
-    use_mask = par.mask
-    gamma = par.gamma
-    uav_next = env.uav_next
-    uav_off = env.uav_off
-    eave_next = env.eave_next
-    secrecy = env.secrecy
-    r_d = env.r_d
-    d_l = env.d_l
-    landing = env.landing
-    steps_l = env.steps
-    mbits = env.mbits
-    alpha_tab = par.alpha_tab
-    n_tab = alpha_tab.shape[0] - 1
-    w_sec = par.w_sec
-    c_rd = par.c_rd
-    c_pbs = par.c_pbs
-    eta = par.eta
-    r_pen = par.r_pen
-    r_f = par.r_f
-    land_sec = par.land_sec
-    landing_mode = par.landing_mode
-    alpha = par.alpha
-    alpha_mode = par.alpha_mode
+class Structure(NamedTuple):
+    """The choices of a learner that change the kernel's code rather than its numbers: each
+    combination is compiled once, with these as constants (numba freezes a closure's variables),
+    so a learner pays only for the branches and terms it uses. The reward terms are skipped when
+    their weight is 0, which leaves every value unchanged (x + 0 = x)."""
+
+    time_aware: bool  #: Q has a slot axis (T = N - 1)
+    mask: bool
+    mask_boot: bool
+    landing_mode: int
+    alpha_mode: int
+    land_sec: bool
+    end_bootstrap: bool
+    has_rd: bool  #: c_rd != 0
+    has_pbs: bool  #: c_pbs != 0
+    has_rl: bool  #: eta != 0
+    has_pen: bool  #: r_pen != 0
+
+
+def structure(par: Params, time_aware: bool) -> Structure:
+    """The compile-time choices of ``par`` (for a Q-table with a slot axis iff ``time_aware``)."""
+    return Structure(bool(time_aware), bool(par.mask), bool(par.mask and par.mask_boot),
+                     int(par.landing_mode), int(par.alpha_mode), bool(par.land_sec),
+                     bool(par.end_bootstrap), par.c_rd != 0.0, par.c_pbs != 0.0,
+                     par.eta != 0.0, par.r_pen != 0.0)
+
+
+@functools.lru_cache(maxsize=None)
+def compiled(st: Structure):
+    """The kernel specialised to ``st`` (see :class:`Structure`); numba caches it on disk."""
+    time_aware, use_mask, mask_boot, landing_mode, alpha_mode, land_sec = st[:6]
+    has_rd, has_pbs, has_rl, has_pen = st.has_rd, st.has_pbs, st.has_rl, st.has_pen
     # mask_boot: the bootstrap max of Eq. (15) runs over the allowed actions of the next slot
     # (True) or over all on-plane actions (False: Q estimates the untimed problem; the mask
     # only constrains acting)
-    mask_boot = use_mask and par.mask_boot
-    end_boot = par.end_bootstrap and not time_aware and not mask_boot
-    for ep in range(n_episodes):
-        u = env.start
-        e = env.eave_start
-        sec_sum = secrecy[u, e]
-        landed = False
-        steps = 0
-        digits = 0
-        left_d = 0
-        cached = False
-        c_best = 0.0
-        c_arg = 0
-        c_cnt = 0
-        c_nal = 0
-        # landing mode 1: deferred update
-        l_t = 0
-        l_u = 0
-        l_e = 0
-        l_a = 0
-        l_target = 0.0
-        disc = 1.0
-        for s in range(n_slots - 1):
-            if left_d == 0:
-                digits = min(int(rng.random() * EAVE_BASE_POW), EAVE_BASE_POW - 1)
-                left_d = EAVE_DIGITS
-            move = digits % N_ACT
-            digits //= N_ACT
-            left_d -= 1
-            if landed:
-                e = eave_next[e, move]
-                sr = secrecy[u, e]
-                sec_sum += sr
-                if landing_mode == 1:
-                    disc *= gamma
-                    l_target += disc * w_sec * sr
-                continue
-            tq = s if time_aware else 0
-            left = n_slots - 2 - s
-            x = rng.random()
-            if x < xi:
-                if use_mask:
-                    if not cached:
-                        c_best, c_arg, c_cnt, c_nal = _row(Q, tq, u, e, mbits, steps_l, use_mask, left)
-                    a = _kth(Q, tq, u, e, mbits, steps_l, use_mask, left,
-                             min(int(x / xi * c_nal), c_nal - 1), False, 0.0)
-                else:
-                    a = min(int(x / xi * N_ACT), N_ACT - 1)
-            else:
-                if not cached:
-                    c_best, c_arg, c_cnt, c_nal = _row(Q, tq, u, e, mbits, steps_l, use_mask, left)
-                if c_cnt == 1:
-                    a = c_arg
-                else:
-                    k = min(int(rng.random() * c_cnt), c_cnt - 1)
-                    a = _kth(Q, tq, u, e, mbits, steps_l, use_mask, left, k, True, c_best)
-            un = uav_next[u, a]
-            off = uav_off[u, a]
-            en = eave_next[e, move]
+    end_boot = st.end_bootstrap and not time_aware and not mask_boot
+
+    def kernel(Q, NV, env, par, rng, xi, n_episodes, out_avg, out_landed, out_steps):
+        """:func:`train_variant_chunk` for the choices ``st``."""
+        n_slots = env.n_slots
+        gamma = par.gamma
+        uav_next = env.uav_next
+        uav_off = env.uav_off
+        eave_next = env.eave_next
+        secrecy = env.secrecy
+        r_d = env.r_d
+        d_l = env.d_l
+        landing = env.landing
+        steps_l = env.steps
+        mbits = env.mbits
+        alpha_tab = par.alpha_tab
+        n_tab = alpha_tab.shape[0] - 1
+        w_sec = par.w_sec
+        c_rd = par.c_rd
+        c_pbs = par.c_pbs
+        eta = par.eta
+        r_pen = par.r_pen
+        r_f = par.r_f
+        alpha = par.alpha
+        for ep in range(n_episodes):
+            u = env.start
+            e = env.eave_start
+            sec_sum = secrecy[u, e]
+            landed = False
+            steps = 0
+            digits = 0
+            left_d = 0
             cached = False
-            boot = True
-            if un == landing and landing_mode != 2:
-                r = r_f
-                if land_sec:
-                    r += w_sec * secrecy[un, en]
-                if c_pbs != 0.0:
-                    r -= c_pbs * r_d[u]  # Phi(terminal) = 0
-                landed = True
-                boot = False
-            else:
-                r = (w_sec * secrecy[un, en] + c_rd * r_d[un]
-                     - eta * d_l[un] / (n_slots - 1 - s))
-                if off:
-                    r += r_pen
-                if c_pbs != 0.0:
-                    r += c_pbs * (gamma * r_d[un] - r_d[u])
-                if s == n_slots - 2:  # the move into slot N
-                    boot = end_boot
-            if landed and landing_mode == 1:
-                l_t = tq
-                l_u = u
-                l_e = e
-                l_a = a
-                l_target = r
-                disc = 1.0
-            else:
-                if boot:
-                    tn = s + 1 if time_aware else 0
-                    # unmasked bootstrap still skips off-plane moves (never taken under the
-                    # mask, their entries keep q0): the deadline part of the mask is dropped
-                    c_best, c_arg, c_cnt, c_nal = _row(Q, tn, un, en, mbits, steps_l, use_mask,
-                                                       left - 1 if mask_boot else 1 << 30)
-                    target = r + gamma * c_best
-                    # the bootstrap row is the next decision's row unless Eq. (15) changes that
-                    # very row; with the deadline-free bootstrap (on-plane mask) it is also the
-                    # masked decision row whenever the deadline does not bind next slot
-                    cached = (tn != tq or un != u or en != e) and (
-                        mask_boot == use_mask or steps_l[un] + 1 - (left - 1) <= 0)
+            c_best = 0.0
+            c_arg = 0
+            c_cnt = 0
+            # landing mode 1: deferred update
+            l_t = 0
+            l_u = 0
+            l_e = 0
+            l_a = 0
+            l_target = 0.0
+            disc = 1.0
+            for s in range(n_slots - 1):
+                if left_d == 0:
+                    digits = min(int(rng.random() * EAVE_BASE_POW), EAVE_BASE_POW - 1)
+                    left_d = EAVE_DIGITS
+                move = digits % N_ACT
+                digits //= N_ACT
+                left_d -= 1
+                if landed:
+                    e = eave_next[e, move]
+                    sr = secrecy[u, e]
+                    sec_sum += sr
+                    if landing_mode == 1:
+                        disc *= gamma
+                        l_target += disc * w_sec * sr
+                    continue
+                tq = s if time_aware else 0
+                left = n_slots - 2 - s
+                x = rng.random()
+                if x < xi:
+                    if use_mask:
+                        b = _bits(mbits, steps_l, u, left)
+                        nal = ((b & 1) + ((b >> 1) & 1) + ((b >> 2) & 1) + ((b >> 3) & 1)
+                               + ((b >> 4) & 1))
+                        a = _kth(Q, tq, u, e, mbits, steps_l, use_mask, left,
+                                 min(int(x / xi * nal), nal - 1), False, 0.0)
+                    else:
+                        a = min(int(x / xi * N_ACT), N_ACT - 1)
                 else:
-                    target = r
+                    if not cached:
+                        c_best, c_arg, c_cnt = _row(Q, tq, u, e, mbits, steps_l, use_mask,
+                                                    left)
+                    if c_cnt == 1:
+                        a = c_arg
+                    else:
+                        k = min(int(rng.random() * c_cnt), c_cnt - 1)
+                        a = _kth(Q, tq, u, e, mbits, steps_l, use_mask, left, k, True, c_best)
+                un = uav_next[u, a]
+                off = uav_off[u, a]
+                en = eave_next[e, move]
+                cached = False
+                boot = True
+                if un == landing and landing_mode != 2:
+                    r = r_f
+                    if land_sec:
+                        r += w_sec * secrecy[un, en]
+                    if has_pbs:
+                        r -= c_pbs * r_d[u]  # Phi(terminal) = 0
+                    landed = True
+                    boot = False
+                else:
+                    r = w_sec * secrecy[un, en]  # Eqs. (16)-(17) with the variant's weights
+                    if has_rd:
+                        r += c_rd * r_d[un]
+                    if has_rl:
+                        r -= eta * d_l[un] / (n_slots - 1 - s)
+                    if has_pen and off:
+                        r += r_pen
+                    if has_pbs:
+                        r += c_pbs * (gamma * r_d[un] - r_d[u])
+                    if s == n_slots - 2:  # the move into slot N
+                        boot = end_boot
+                if landed and landing_mode == 1:
+                    l_t = tq
+                    l_u = u
+                    l_e = e
+                    l_a = a
+                    l_target = r
+                    disc = 1.0
+                else:
+                    if boot:
+                        tn = s + 1 if time_aware else 0
+                        # unmasked bootstrap still skips off-plane moves (never taken under the
+                        # mask, their entries keep q0): the deadline part of the mask is dropped
+                        c_best, c_arg, c_cnt = _row(Q, tn, un, en, mbits, steps_l, use_mask,
+                                                    left - 1 if mask_boot else 1 << 30)
+                        target = r + gamma * c_best
+                        # the bootstrap row is the next decision's row unless Eq. (15) changes that
+                        # very row; with the deadline-free bootstrap (on-plane mask) it is also the
+                        # masked decision row whenever the deadline does not bind next slot
+                        cached = (tn != tq or un != u or en != e) and (
+                            mask_boot == use_mask or steps_l[un] + 1 - (left - 1) <= 0)
+                    else:
+                        target = r
+                    if alpha_mode == 1:
+                        nv = min(NV[tq, u, e, a] + 1, n_tab)
+                        NV[tq, u, e, a] = nv
+                        al = alpha_tab[nv]
+                    else:
+                        al = alpha
+                    Q[tq, u, e, a] += al * (target - Q[tq, u, e, a])
+                steps += 1
+                u = un
+                e = en
+                sec_sum += secrecy[u, e]
+            if landed and landing_mode == 1:
                 if alpha_mode == 1:
-                    nv = min(NV[tq, u, e, a] + 1, n_tab)
-                    NV[tq, u, e, a] = nv
+                    nv = min(NV[l_t, l_u, l_e, l_a] + 1, n_tab)
+                    NV[l_t, l_u, l_e, l_a] = nv
                     al = alpha_tab[nv]
                 else:
                     al = alpha
-                Q[tq, u, e, a] += al * (target - Q[tq, u, e, a])
-            steps += 1
-            u = un
-            e = en
-            sec_sum += secrecy[u, e]
-        if landed and landing_mode == 1:
-            if alpha_mode == 1:
-                nv = min(NV[l_t, l_u, l_e, l_a] + 1, n_tab)
-                NV[l_t, l_u, l_e, l_a] = nv
-                al = alpha_tab[nv]
-            else:
-                al = alpha
-            Q[l_t, l_u, l_e, l_a] += al * (l_target - Q[l_t, l_u, l_e, l_a])
-        out_avg[ep] = sec_sum / n_slots
-        out_landed[ep] = u == landing
-        out_steps[ep] = steps
-        xi = max(par.xi_f, xi * par.xi_mult - par.xi_step)
-    return xi
+                Q[l_t, l_u, l_e, l_a] += al * (l_target - Q[l_t, l_u, l_e, l_a])
+            out_avg[ep] = sec_sum / n_slots
+            out_landed[ep] = u == landing
+            out_steps[ep] = steps
+            xi = max(par.xi_f, xi * par.xi_mult - par.xi_step)
+        return xi
+
+    # numba names its cache files after the qualified name: one name per Structure gives each
+    # specialisation files of its own (specialisations sharing one index can, when two processes
+    # compile different ones at once, leave an index entry pointing at another's code)
+    kernel.__qualname__ = "kernel_" + "".join(str(int(v)) for v in st)
+    return numba.njit(**JIT)(kernel)
+
+
+def train_variant_chunk(Q, NV, env, par, rng, xi, n_episodes, out_avg, out_landed, out_steps):
+    """n_episodes of generalised Q-learning, updating Q (T, U, E, 5) in place (T = 1: time-free,
+    T = N-1: slot index in the state). NV: visit counts, same shape (used if alpha_mode == 1).
+    Returns xi after the last schedule step. Runs the kernel compiled for ``par``'s
+    :class:`Structure`."""
+    kern = compiled(structure(par, Q.shape[0] > 1))
+    return kern(Q, NV, env, par, rng, xi, n_episodes, out_avg, out_landed, out_steps)
 
 
 def allowed_actions(env: Env, s: int) -> np.ndarray:
