@@ -56,7 +56,15 @@ def test_section_numbers_are_its_own():
     assert "S13" in md.split("No measurable effect")[1]
     assert "90% first at 100,000 episodes" in md
     assert R.first_budget(curve, "P5", refs) == 100_000
-    assert "closes -15%" in R.summary_sentence(table) or "closes -14%" in R.summary_sentence(table)
+    assert "closes -14.5% [-17.0%, -12.0%] of the gap, i.e. it is below the straight line" in md
+    line = R.summary_sentence(table)
+    assert "ends below flying straight, by 14% of the gap" in line  # -0.145 rounds to 14 %
+    assert "closes 94% of that gap and always lands (10 seeds, 200,000 episodes)" in line
+    table.loc[table["row"] == "P0", "gap_closed"] = 0.2
+    table.loc[table["row"] == "P5", "min_landing_rate"] = 0.95
+    line = R.summary_sentence(table)
+    assert "Q-learning closes 20% of the gap" in line
+    assert "lands with probability 0.95 or more on every seed" in line
 
 
 def test_quick_build_end_to_end(tmp_path):

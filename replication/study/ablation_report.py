@@ -59,11 +59,17 @@ def summary_sentence(table: pd.DataFrame) -> str:
     if not {"P0", "P5"} <= set(t.index):
         return ""
     p0, p5 = t.loc["P0"], t.loc["P5"]
-    return (f"With the paper's formulation Q-learning closes {p0.gap_closed:.0%} of the gap "
-            f"between flying straight and the exact optimum of problem (9) (landing with "
-            f"probability {p0.landing_rate:.2f}); the same tabular Q-learning with the objective "
-            f"as its reward, (9b) as a feasibility mask, γ = 0.85 and a visit-count step size "
-            f"closes {p5.gap_closed:.0%} and always lands "
+    if p0.gap_closed >= 0:
+        paper = f"closes {p0.gap_closed:.0%} of the gap between flying straight and"
+    else:
+        paper = (f"ends below flying straight, by {-p0.gap_closed:.0%} of the gap between "
+                 "flying straight and")
+    lands = ("always lands" if p5.min_landing_rate >= 1 - 1e-9 else
+             f"lands with probability {p5.min_landing_rate:.2f} or more on every seed")
+    return (f"With the paper's formulation Q-learning {paper} the exact optimum of problem (9) "
+            f"(landing with probability {p0.landing_rate:.2f}); the same tabular Q-learning "
+            f"with the objective as its reward, (9b) as a feasibility mask, γ = 0.85 and a "
+            f"visit-count step size closes {p5.gap_closed:.0%} of that gap and {lands} "
             f"({int(p5.n_seeds)} seeds, {int(p5.episodes):,} episodes).")
 
 
@@ -88,7 +94,8 @@ def section(table: pd.DataFrame, curve: pd.DataFrame, refs: dict, figure: str) -
         p0, p5 = t.loc["P0"], t.loc["P5"]
         out.append(f"- **The paper's learner (P0)** reaches {_ci(p0)} bit/s/Hz, lands with "
                    f"probability {p0.landing_rate:.3f} (lowest seed {p0.min_landing_rate:.3f}) "
-                   f"and closes {_gap(p0)} of the gap.")
+                   f"and closes {_gap(p0)} of the gap"
+                   + (", i.e. it is below the straight line." if p0.gap_closed < 0 else "."))
         verdict = "solves problem (9) by the rule above" if solves(p5) else \
             "does not meet the rule above"
         out.append(f"- **P5 (SOLVER)** reaches {_ci(p5)} bit/s/Hz, lands with probability "
