@@ -1,9 +1,9 @@
 """Training speed of Algorithm 1: the numba kernel against its pure-Python twin.
 
 Setting: the paper's Fig. 2 run (Sec. IV scenario, α = 0.3, γ = 0.99, 180,000 episodes), trained
-by :func:`replication.learning.kernel.train_chunk` in chunks of 1000 episodes, without greedy evaluations.
-The twin (:func:`replication.learning.twin.python_twin`, the same code run by CPython) trains the first
-``--twin-episodes`` episodes of the same run.
+by :func:`replication.learning.kernel.train_chunk` in chunks of 1000 episodes, without greedy
+evaluations. The twin (:func:`replication.learning.twin.python_twin`, the same code run by
+CPython) trains the first ``--twin-episodes`` episodes of the same run.
 
 Two step counts:
 
@@ -17,7 +17,8 @@ kernel's speed on exactly the twin's episodes is printed too. The last line is m
 ``kernel_steps_per_s=<float> python_steps_per_s=<float> ratio=<float> solver_steps_per_s=<float>
 solver_vs_kernel=<float>`` (simulated slots/s). The learner that solves problem (9)
 (:data:`replication.learning.variant.SOLVER`, kernel :mod:`replication.learning.general`) is timed
-on the same episodes, in the same run, next to the paper's kernel.
+on the same episodes, in the same run, next to the paper's kernel: the two are timed in turns,
+``--repeat`` times each, and the fastest of each counts.
 
 Usage: ``python benchmarks/bench_training.py [--episodes N] [--twin-episodes N] [--repeat R]``
 """
@@ -71,7 +72,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=180_000, help="kernel episodes (Fig. 2)")
     ap.add_argument("--twin-episodes", type=int, default=300, help="pure-Python twin episodes")
-    ap.add_argument("--repeat", type=int, default=3, help="kernel timings; the fastest counts")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="timings of each kernel, taken in turns; the fastest counts")
     args = ap.parse_args(argv)
 
     cfg = fig2_config(args.episodes)
@@ -91,7 +93,12 @@ def main(argv=None) -> None:
     # warm-up: compile (or load numba's cache) before any timing
     time_training(cfg, tables, 10)
 
-    runs = [time_training(cfg, tables, args.episodes) for _ in range(args.repeat)]
+    # the paper's kernel and SOLVER's are timed in turns (kernel, solver, kernel, ...), so that a
+    # slow spell of the machine falls on both; the fastest of each counts
+    runs, solver_runs = [], []
+    for _ in range(args.repeat):
+        runs.append(time_training(cfg, tables, args.episodes))
+        solver_runs.append(time_variant(cfg, tables, SOLVER, args.episodes, 1))
     k_s, k_dec, k_state, k_cpu = min(runs, key=lambda r: r[0])
     k_slots = args.episodes * slots_per_ep
     print(f"kernel : {args.episodes} episodes in {k_s:.3f} s (best of "
@@ -130,10 +137,13 @@ def main(argv=None) -> None:
     print(f"targets: kernel >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if kernel_sps >= KERNEL_TARGET else 'MISSED'}; ratio >= {RATIO_TARGET:.0f}x: "
           f"{'met' if ratio >= RATIO_TARGET else 'MISSED'}")
-    v_s, v_cpu = time_variant(cfg, tables, SOLVER, args.episodes, args.repeat)
+    v_s, v_cpu, v_dec = min(solver_runs)
     solver_sps = k_slots / v_s
     print(f"solver : {args.episodes} episodes of SOLVER (objective reward, mask, visit-count "
-          f"step) in {v_s:.3f} s: {solver_sps / 1e6:.2f} M slots/s wall, "
+          f"step) in {v_s:.3f} s (best of {args.repeat}: "
+          f"{', '.join(f'{r[0]:.3f}' for r in solver_runs)} s): "
+          f"{solver_sps / 1e6:.2f} M slots/s wall ({v_dec / args.episodes:.1f} decisions/episode, "
+          f"{v_dec / v_s / 1e6:.2f} M decision steps/s), "
           f"{k_slots / v_cpu / 1e6:.2f} M per CPU second; {solver_sps / kernel_sps:.2f}x the "
           f"paper's kernel; target >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if solver_sps >= KERNEL_TARGET else 'MISSED'}")
@@ -144,27 +154,30 @@ def main(argv=None) -> None:
 
 
 def time_variant(cfg, tables, variant: Variant, n_episodes: int, repeat: int):
-    """Best-of-``repeat`` (wall, CPU) seconds of the generalised kernel on ``n_episodes``."""
+    """Best-of-``repeat`` (wall seconds, CPU seconds, decision steps) of the generalised kernel
+    on ``n_episodes``."""
     env = general.make_env(tables)
     par = variant.params(cfg, n_episodes)
     out = (np.zeros(CHUNK), np.zeros(CHUNK, np.bool_), np.zeros(CHUNK, np.int32))
     q = np.zeros((1, tables.n_uav, tables.n_eave, 5))
     nv = np.zeros(q.shape, np.int32)
     general.train_variant_chunk(q, nv, env, par, np.random.default_rng(0), 1.0, 2, *out)  # jit
-    best = (float("inf"), float("inf"))
+    best = (float("inf"), float("inf"), 0)
     for _ in range(repeat):
         q[:] = 0.0
         nv[:] = 0
         rng, xi, done = np.random.default_rng(0), cfg.learning.xi0, 0
         wall = cpu = 0.0
+        decisions = 0
         while done < n_episodes:
             n = min(CHUNK, n_episodes - done)
             t0, c0 = time.perf_counter(), time.process_time()
             xi = general.train_variant_chunk(q, nv, env, par, rng, xi, n, *out)
             wall += time.perf_counter() - t0
             cpu += time.process_time() - c0
+            decisions += int(out[2][:n].sum())
             done += n
-        best = min(best, (wall, cpu))
+        best = min(best, (wall, cpu, decisions))
     return best
 
 
