@@ -14,6 +14,8 @@ function                                   returns
 ``load_evaluations(path)``                 DataFrame: train_episode, path, episode_return,
                                            avg_secrecy_rate, landed, landing_slot, steps
 ``load_evaluation_steps(path, episode)``   dict of (P, N) arrays as load_steps, ``path`` (P,)
+``load_flights(path, episodes, evals)``    load_steps and load_evaluation_steps_many at once
+                                           (one replay for what the file does not store)
 ``load_config(path)``                      the run's :class:`~replication.config.RunConfig`
 ``load_qtable(path, episode=None)``        final Q (or the snapshot after ``episode``)
 ``run_info(path)``                         metadata dict (config, versions, counts, result)
@@ -29,9 +31,10 @@ from .errors import DatasetError
 from .storage.format import EVALUATION_COLUMNS, STEP_ARRAYS, SUMMARY_COLUMNS
 from .storage.reader import (evaluation_episodes, load_config, load_episodes,
                              load_evaluation_steps, load_evaluation_steps_many, load_evaluations,
-                             load_qtable, load_steps, run_info, steps_frame)
+                             load_flights, load_qtable, load_steps, run_info, steps_frame)
 
 __all__ = ["DatasetError", "EVALUATION_COLUMNS", "STEP_ARRAYS", "SUMMARY_COLUMNS",
            "evaluation_episodes", "load_config", "load_episodes", "load_evaluation_steps",
-           "load_evaluation_steps_many", "load_evaluations", "load_qtable", "load_steps",
+           "load_evaluation_steps_many", "load_evaluations", "load_flights", "load_qtable",
+           "load_steps",
            "run_info", "steps_frame"]

@@ -76,6 +76,37 @@ def test_several_evaluations_in_any_order(runs):
         data.load_evaluation_steps(runs["none"], 100)
 
 
+@pytest.mark.parametrize("kind", ["none", "every", "all"])
+def test_flights_and_evaluations_in_one_replay(runs, kind, monkeypatch):
+    """load_flights = load_steps + load_evaluation_steps_many, with at most one replay."""
+    episodes, evals = [LAST, 3, MIDDLE], [900, 300]
+    steps = data.load_steps(runs[kind], episodes)
+    found = data.load_evaluation_steps_many(runs[kind], evals, paths=2)
+    calls = []
+    real = replay.replay
+    monkeypatch.setattr(replay, "replay", lambda *a, **k: calls.append(k) or real(*a, **k))
+    got_steps, got_found = data.load_flights(runs[kind], episodes, evals, paths=2)
+    assert len(calls) == (0 if kind == "all" else 1)
+    if kind == "none":  # one replay up to the last requested episode serves both
+        assert sorted(calls[0]["evaluations"]) == sorted(evals) and len(calls[0]["episodes"]) == 3
+    assert_same_arrays(got_steps, steps)
+    assert sorted(got_found) == sorted(found)
+    for e in found:
+        assert_same_arrays(got_found[e], found[e])
+    assert data.load_flights(runs[kind], [5])[1] == {}  # no evaluations asked for
+
+
+def test_default_recording_replays_once(runs, tmp_path, monkeypatch):
+    from replication.storage.recording import write_run_recording
+
+    calls = []
+    real = replay.replay
+    monkeypatch.setattr(replay, "replay", lambda *a, **k: calls.append(k) or real(*a, **k))
+    stats = write_run_recording(runs["none"], tmp_path / "run.rrd", every=400, paths=2)
+    assert len(calls) == 1 and calls[0]["evaluations"] and len(calls[0]["episodes"])
+    assert stats.replayed_flights > 0 and stats.replayed_evaluations > 0
+
+
 def test_evaluations_without_steps_are_smaller(runs):
     ev_all = data.load_evaluations(runs["all"])
     ev_none = data.load_evaluations(runs["none"])

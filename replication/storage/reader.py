@@ -88,30 +88,65 @@ def load_steps(path: str | Path, episodes: slice | Iterable[int] | None = None, 
     replayed exactly from the stored config and seed (:mod:`.replay`, one replay up to the
     largest of them, each replayed episode checked against its stored summary); ``progress``
     shows a progress line on stderr when that takes more than a moment."""
-    with open_run(path) as run:
-        n_total = run.episodes
-        k = _every(run)
-        if episodes is None and k != 1:
-            sel = np.arange(0, n_total, k, dtype=np.int64) if k else np.zeros(0, np.int64)
-        else:
-            sel = episode_list(episodes, n_total, run)
-        if len(np.unique(sel)) != len(sel):
-            raise ValueError("episodes must not repeat")
-        stored = (sel % k == 0) if k else np.zeros(len(sel), np.bool_)
-        if stored.all():
-            return _load_rollout_steps(run, TOPIC_EPISODE, sel, n_total, "episode")
-        read = _load_rollout_steps(run, TOPIC_EPISODE, sel[stored], n_total, "episode")
-        origin = _Origin(run)
-    summary = load_episodes(path, episodes=slice(0, int(sel[~stored].max()) + 1))
-    rep = replay.replay(load_config(path), summary, episodes=sel[~stored], progress=progress,
-                        **origin.kwargs)
-    out = {}
-    for name, v in read.items():
-        full = np.empty((len(sel),) + v.shape[1:], v.dtype)
-        full[stored] = v
-        full[~stored] = rep.steps[name]
-        out[name] = full
-    return out
+    return load_flights(path, episodes, None, progress=progress)[0]
+
+
+def load_flights(path: str | Path, episodes: slice | Iterable[int] | None = None,
+                 train_episodes: Iterable[int] | None = None, paths: int | None = None, *,
+                 progress: bool = False) -> tuple[dict, dict[int, dict]]:
+    """:func:`load_steps` of ``episodes`` and :func:`load_evaluation_steps_many` of
+    ``train_episodes`` (None: none) together, with **one** replay for whatever of both the file
+    does not store (up to the largest requested episode or evaluation)."""
+    steps = _StepsRequest(path, episodes)
+    evals = _EvalsRequest(path, train_episodes, paths) if train_episodes is not None else None
+    replay_evals = evals is not None and evals.read is None and bool(evals.eps)
+    rep = None
+    if steps.origin is not None or replay_evals:
+        origin = steps.origin or evals.origin
+        summary = load_episodes(path, episodes=slice(0, max(
+            steps.summary_stop, evals.train_to if replay_evals else 0)))
+        rep = replay.replay(
+            load_config(path), summary, episodes=steps.sel[~steps.stored],
+            evaluations=evals.eps if replay_evals else (),
+            stored_evaluations=evals.stored if replay_evals else None, paths=paths,
+            qtables=evals.qtables if replay_evals else None, progress=progress,
+            **origin.kwargs)
+    found = {} if evals is None else (evals.read if evals.read is not None else
+                                      {e: rep.evaluations[e] for e in evals.eps})
+    return steps.result(rep), found
+
+
+class _StepsRequest:
+    """What :func:`load_flights` needs for training episodes: the requested rows, the arrays the
+    file stores, and which rows are left to replay."""
+
+    def __init__(self, path, episodes):
+        with open_run(path) as run:
+            n_total = run.episodes
+            k = _every(run)
+            if episodes is None and k != 1:
+                sel = np.arange(0, n_total, k, dtype=np.int64) if k else np.zeros(0, np.int64)
+            else:
+                sel = episode_list(episodes, n_total, run)
+            if len(np.unique(sel)) != len(sel):
+                raise ValueError("episodes must not repeat")
+            self.sel = sel
+            self.stored = (sel % k == 0) if k else np.zeros(len(sel), np.bool_)
+            self.read = _load_rollout_steps(run, TOPIC_EPISODE, sel[self.stored], n_total,
+                                            "episode")
+            self.origin = None if self.stored.all() else _Origin(run)
+        self.summary_stop = int(sel[~self.stored].max()) + 1 if self.origin else 0
+
+    def result(self, rep: "replay.Replay | None") -> dict:
+        if self.origin is None:
+            return self.read
+        out = {}
+        for name, v in self.read.items():
+            full = np.empty((len(self.sel),) + v.shape[1:], v.dtype)
+            full[self.stored] = v
+            full[~self.stored] = rep.steps[name]
+            out[name] = full
+        return out
 
 
 class _Origin:
@@ -223,21 +258,44 @@ def load_evaluation_steps_many(path: str | Path, train_episodes: Iterable[int],
     A file written with ``eval_steps="none"`` stores the evaluations' scalars only: their arrays
     are replayed exactly (:mod:`.replay`, one replay up to the last requested evaluation,
     checked against the stored scalars and summaries)."""
-    eps = sorted({int(e) for e in train_episodes})
+    return load_flights(path, [], train_episodes, paths, progress=progress)[1]
+
+
+class _EvalsRequest:
+    """What :func:`load_flights` needs for evaluations: their arrays read from the file
+    (``read``), or, for a file without them, what a replay needs (the stored scalars, the
+    stored Q-tables that spare training, and how far training must be replayed)."""
+
+    def __init__(self, path, train_episodes, paths):
+        self.eps = eps = sorted({int(e) for e in train_episodes})
+        with open_run(path) as run:
+            if not _evaluation_chunks(run):
+                raise run.error("the run has no evaluations")
+            mode = run.meta.get("eval_steps", "all")
+            if mode not in ("all", "none"):
+                raise run.error(f"invalid eval_steps {mode!r} in the run metadata")
+            self.origin = _Origin(run) if mode == "none" else None
+            have_q = _qtable_names(run) if mode == "none" else {}
+            total = int(run.meta.get("episodes", -1))
+        self.read, self.stored, self.qtables, self.train_to = None, None, {}, 0
+        if mode == "all":
+            self.read = _read_evaluation_steps(path, eps, paths)
+            return
+        self.stored = load_evaluations(path)
+        have = set(self.stored["train_episode"].unique().tolist())
+        for e in eps:
+            if e not in have:
+                raise DatasetError(f"{path}: no evaluation after {e} episodes")
+        # stored Q-tables: those rollouts need no training replay
+        self.qtables = {e: load_qtable(path, None if e == total else e) for e in eps
+                        if e in have_q or (e == total and None in have_q)}
+        self.train_to = max([e for e in eps if e not in self.qtables], default=0)
+
+
+def _read_evaluation_steps(path, eps: list[int], paths: int | None) -> dict[int, dict]:
+    """The stored arrays of the evaluations after ``eps`` episodes (first ``paths`` paths)."""
     times = np.asarray(eps, np.int64) * NS_PER_EPISODE
     parts: dict[int, list] = {e: [] for e in eps}
-    with open_run(path) as run:
-        if not _evaluation_chunks(run):
-            raise run.error("the run has no evaluations")
-        if run.meta.get("eval_steps", "all") == "none":
-            origin = _Origin(run)
-        elif run.meta.get("eval_steps", "all") != "all":
-            raise run.error(f"invalid eval_steps {run.meta.get('eval_steps')!r} in the run "
-                            "metadata")
-        else:
-            origin = None
-    if origin is not None:
-        return _replay_evaluations(path, eps, paths, origin, progress)
     with open_run(path) as run:
         for ci in (run.chunks(TOPIC_EVALUATION, times) if eps else []):
             chunk = run.chunk_data(ci)
@@ -276,27 +334,6 @@ def load_evaluation_steps_many(path: str | Path, train_episodes: Iterable[int],
                   **{name: oi[j] for j, name in enumerate(STEP_ARRAYS[:5])},
                   "reward": of[0], "secrecy_rate": of[1]}
     return out
-
-
-def _replay_evaluations(path, eps: list[int], paths: int | None, origin: "_Origin",
-                        progress: bool) -> dict[int, dict]:
-    stored = load_evaluations(path)
-    have = set(stored["train_episode"].unique().tolist())
-    for e in eps:
-        if e not in have:
-            raise DatasetError(f"{path}: no evaluation after {e} episodes")
-    if not eps:
-        return {}
-    with open_run(path) as run:  # stored Q-tables: those rollouts need no training replay
-        have_q = _qtable_names(run)
-        total = int(run.meta.get("episodes", -1))
-    qtables = {e: load_qtable(path, None if e == total else e) for e in eps
-               if e in have_q or (e == total and None in have_q)}
-    train_to = max([e for e in eps if e not in qtables], default=0)
-    summary = load_episodes(path, episodes=slice(0, train_to))
-    rep = replay.replay(load_config(path), summary, evaluations=eps, stored_evaluations=stored,
-                        paths=paths, qtables=qtables, progress=progress, **origin.kwargs)
-    return {e: rep.evaluations[e] for e in eps}
 
 
 def load_config(path: str | Path):

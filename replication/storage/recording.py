@@ -153,14 +153,18 @@ def _run_meta(mcap_path: Path) -> tuple[RunConfig, int, str, str]:
             str(info.get("log_steps", "all")), str(info.get("eval_steps", "all")))
 
 
-def _training(mcap_path: Path, episodes: np.ndarray, total: int, log_steps: str,
-              progress: bool) -> tuple[tuple[np.ndarray, Flights] | None, int]:
-    """The training flights of ``episodes`` (stored or replayed) and how many were replayed."""
-    if not len(episodes):
-        return None, 0
-    steps = reader.load_steps(mcap_path, episodes, progress=progress)
+def _flights(mcap_path: Path, episodes: np.ndarray, evaluations: Sequence[int], paths: int,
+             total: int, log_steps: str, progress: bool
+             ) -> tuple[tuple[np.ndarray, Flights] | None, list[tuple[int, Flights]], int]:
+    """The training flights of ``episodes`` and the first ``paths`` eave paths of each listed
+    evaluation, as Flights (metres), stored or replayed (one replay for both), and how many
+    training flights were replayed."""
+    evals = sorted({int(e) for e in evaluations})
+    steps, found = reader.load_flights(mcap_path, episodes, evals if evals else None, paths,
+                                       progress=progress)
+    training = (episodes, Flights.from_mapping(steps)) if len(episodes) else None
     replayed = len(np.setdiff1d(episodes, logged_episodes(total, log_steps)))
-    return (episodes, Flights.from_mapping(steps)), replayed
+    return training, [(e, Flights.from_mapping(found[e])) for e in evals], replayed
 
 
 def write_run_recording(mcap_path: str | Path, rrd_path: str | Path | None = None,
@@ -175,25 +179,15 @@ def write_run_recording(mcap_path: str | Path, rrd_path: str | Path | None = Non
     rrd_path = Path(rrd_path) if rrd_path is not None else default_rrd_path(mcap_path)
     cfg, total, log_steps, eval_steps = _run_meta(mcap_path)
     summary = reader.load_episodes(mcap_path)
-    training, n_replayed = _training(mcap_path, sampled_episodes(len(summary), every), total,
-                                     log_steps, progress)
     per_path = reader.load_evaluations(mcap_path)
-    evals = evaluation_flights(mcap_path, sampled_evaluations(
-        per_path["train_episode"].unique(), every), paths, progress)
+    training, evals, n_replayed = _flights(
+        mcap_path, sampled_episodes(len(summary), every),
+        sampled_evaluations(per_path["train_episode"].unique(), every), paths, total,
+        log_steps, progress)
     return write_recording(rrd_path, cfg, summary=summary, training=training,
                            evaluations=evals, eval_summary=evaluation_means(per_path),
                            replayed=Replayed(n_replayed, len(evals) if eval_steps == "none"
                                              else 0))
-
-
-def evaluation_flights(mcap_path: str | Path, train_episodes: Sequence[int],
-                       paths: int, progress: bool = False) -> list[tuple[int, Flights]]:
-    """The first ``paths`` eave paths of each listed evaluation, as Flights (metres)."""
-    eps = sorted({int(e) for e in train_episodes})
-    if not eps:
-        return []
-    found = reader.load_evaluation_steps_many(mcap_path, eps, paths=paths, progress=progress)
-    return [(e, Flights.from_mapping(found[e])) for e in eps]
 
 
 def write_episodes_recording(mcap_path: str | Path, rrd_path: str | Path, start: int, stop: int,
@@ -209,10 +203,11 @@ def write_episodes_recording(mcap_path: str | Path, rrd_path: str | Path, start:
                                 f"run has episodes 0..{total - 1})")
     episodes = np.arange(start, stop, dtype=np.int64)
     summary = reader.load_episodes(mcap_path, episodes=episodes)
-    training, n_replayed = _training(mcap_path, episodes, total, log_steps, progress)
     per_path = reader.load_evaluations(mcap_path)
     per_path = per_path[(per_path["train_episode"] > start) & (per_path["train_episode"] <= stop)]
-    evals = evaluation_flights(mcap_path, per_path["train_episode"].unique(), paths, progress)
+    training, evals, n_replayed = _flights(mcap_path, episodes,
+                                           per_path["train_episode"].unique(), paths, total,
+                                           log_steps, progress)
     return write_recording(rrd_path, cfg, summary=summary, training=training,
                            evaluations=evals, eval_summary=evaluation_means(per_path),
                            selection=f"episodes {start}:{stop}",
