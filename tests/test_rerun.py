@@ -6,6 +6,7 @@ Recordings are read back with ``rerun.chunk.RrdReader``; equality of two recordi
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -259,16 +260,23 @@ def test_view_bad_range_syntax_exits_2(run_mcap):
     assert len(proc.stderr.strip().splitlines()) == 1 and "5:2" in proc.stderr
 
 
-def _free_port() -> int:
+def _free_ports(n: int) -> list[int]:
+    """n distinct free ports (the sockets stay bound until all are chosen: two probes one after
+    the other may be handed the same port)."""
     import socket
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 def test_view_web_serves_the_viewer(run_mcap, tmp_path):
-    port, grpc = _free_port(), _free_port()
+    port, grpc = _free_ports(2)
     proc = subprocess.Popen(
         [sys.executable, "-m", "replication", "view", str(run_mcap), "--episode", "3",
          "--out", str(tmp_path / "w.rrd"), "--web", "--port", str(port), "--grpc-port", str(grpc)],
@@ -285,7 +293,8 @@ def test_view_web_serves_the_viewer(run_mcap, tmp_path):
                 assert time.monotonic() < deadline, "web viewer did not come up"
                 time.sleep(0.2)
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)  # the command, the rerun wrapper and its server
+        with contextlib.suppress(ProcessLookupError):  # it may have exited already
+            os.killpg(proc.pid, signal.SIGTERM)  # the command, the rerun wrapper and its server
         out, _ = proc.communicate(timeout=30)
     assert f"http://127.0.0.1:{port}/" in out
 
