@@ -202,10 +202,14 @@ def has_display(env=None) -> bool:
     return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def free_port(avoid: int | None = None) -> int:
+    """A free TCP port on the loopback other than ``avoid``."""
+    while True:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        if port != avoid:
+            return port
 
 
 def web_command(rrd: Path, port: int, grpc_port: int) -> list[str]:
@@ -226,7 +230,7 @@ def open_recording(rrd: Path, args) -> int:
     if args.no_open:
         return 0
     if args.web:
-        grpc = args.grpc_port or free_port()
+        grpc = args.grpc_port or free_port(avoid=args.port)
         if grpc == args.port:
             from ..cli import UserError
 
