@@ -9,7 +9,9 @@ exception                  exit    meaning
 :class:`ConfigError`       2       an invalid configuration; names the offending field
 :class:`DatasetError`      2       a dataset file that cannot be read; names the file
 :class:`OutputExistsError` 2       an output exists and ``--force`` was not given
+:class:`DiskFull`          2       the disk filled up; says what was kept (a UserError)
 :class:`UserError`         2       any other problem with the user's input
+:class:`SchedulerError`    2       a Dask scheduler that cannot be used (``sweep``)
 :class:`RunFailed`         1       a computation could not finish (missing data, ...)
 =========================  ======  ====================================================
 """
@@ -31,6 +33,15 @@ class DatasetError(UserError):
 
 class OutputExistsError(UserError, FileExistsError):
     """An output already exists and replacing it was not asked for."""
+
+
+class DiskFull(UserError):
+    """The disk filled up during a run; the message says what was kept."""
+
+
+class SchedulerError(ValueError):
+    """The Dask scheduler cannot be used (unreachable, bad address, dask not installed); the
+    sweep CLI reports it as one line, exit status 2."""
 
 
 class RunFailed(RuntimeError):

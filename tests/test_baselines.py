@@ -347,8 +347,13 @@ def test_cli_compare_json(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [r["policy"] for r in rows] == list(C.BASELINES) + ["q_learning"]
     assert set(rows[0]) == {"policy", "exact_avg_secrecy_rate", "exact_landing_rate",
-                            "avg_secrecy_rate", "ci_low", "ci_high", "landing_rate",
-                            "mean_landing_slot", "gap_closed", "n_seeds", "n_paths"}
+                            "exact_gap_closed", "avg_secrecy_rate", "ci_low", "ci_high",
+                            "ci_over", "landing_rate", "mean_landing_slot", "gap_closed",
+                            "n_seeds", "n_paths"}
+    exact = {r["policy"]: r["exact_gap_closed"] for r in rows}
+    assert exact["straight_line"] == 0.0 and exact["online_optimum"] == 1.0
+    assert exact["clairvoyant_optimum"] is None  # sampled only
+    assert rows[-1]["ci_over"] == "paths"  # one seed
 
 
 def test_cli_compare_json_default_learners_include_the_solver(capsys):

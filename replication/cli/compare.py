@@ -11,9 +11,9 @@ from . import json_text
 from ..errors import UserError
 from ..learning.learners import LEARNERS
 
-JSON_KEYS = ("policy", "exact_avg_secrecy_rate", "exact_landing_rate", "avg_secrecy_rate",
-             "ci_low", "ci_high", "landing_rate", "mean_landing_slot", "gap_closed", "n_seeds",
-             "n_paths")
+JSON_KEYS = ("policy", "exact_avg_secrecy_rate", "exact_landing_rate", "exact_gap_closed",
+             "avg_secrecy_rate", "ci_low", "ci_high", "ci_over", "landing_rate",
+             "mean_landing_slot", "gap_closed", "n_seeds", "n_paths")
 
 
 def register(sub) -> None:

@@ -32,7 +32,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..study import sweep
-    from ..study.executor import SchedulerError
+    from ..errors import SchedulerError
     from ..study.runs import ROOT
 
     if args.jobs is not None and args.jobs < 1:

@@ -4,7 +4,7 @@ trained by the kernel of :mod:`replication.learning.general` and scored exactly.
 :class:`Variant` names every choice (its fields are documented below, each with the paper's
 value); ``None`` takes the value from the run's :class:`~replication.config.RunConfig`, so
 ``Variant()`` is the paper's learner. :data:`SOLVER` is the learner that solves problem (9)
-(see the report's "What it takes" section and ``paper/deviations.md``, D23-D27).
+(see the report's "What it takes" section and ``paper/deviations.md``, D23-D28).
 """
 
 from __future__ import annotations

@@ -84,7 +84,7 @@ from pathlib import Path
 
 from . import reader
 from ..config import RunConfig
-from ..errors import OutputExistsError, UserError, os_error_text
+from ..errors import DiskFull, OutputExistsError, UserError, os_error_text
 from ..learning.train import final_metrics, q_shape, train
 from ..model.mdp import build_tables
 from .atomic import check_writable
@@ -280,10 +280,6 @@ def _train_and_write_raw(cfg, tables, log_steps, eval_steps, final: Path, part: 
     shutil.rmtree(part, ignore_errors=True)
     return {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
             "write_s": rec.write_s, "path": str(final), "rrd": None}
-
-
-class DiskFull(UserError):
-    """The disk filled up during a run; the message says what was kept."""
 
 
 def _free_after_disk_full(part: Path, part_mcap: Path) -> str:

@@ -29,6 +29,7 @@ from typing import Any, Callable
 import numpy as np
 from tqdm import tqdm
 
+from ..errors import SchedulerError
 from ..storage.atomic import atomic_open
 
 CACHE_FORMAT = 1
@@ -36,10 +37,6 @@ CACHE_FORMAT = 1
 #: (Dask's ``distributed.scheduler.allowed-failures`` plays this part on a cluster).
 ALLOWED_DEATHS = 3
 PROGRESS_ENV = "REPLICATION_PROGRESS"  # "1" forces the bar on when stderr is not a terminal
-
-
-class SchedulerError(ValueError):
-    """The Dask scheduler cannot be used (unreachable, bad address, dask not installed)."""
 
 
 @dataclass(frozen=True)
