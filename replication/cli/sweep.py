@@ -31,7 +31,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..study import sweep
+    from ..study import sweep, sweep_spec
     from ..errors import SchedulerError
     from ..study.runs import ROOT
 
@@ -39,7 +39,7 @@ def run(args) -> int:
         raise UserError(f"--jobs must be >= 1, got {args.jobs}")
     if args.scheduler is not None and args.jobs is not None:
         raise UserError("--jobs is for the local pool; the Dask cluster has its own workers")
-    spec = sweep.load_spec(args.spec, quick=args.quick)  # every scenario validated here
+    spec = sweep_spec.load_spec(args.spec, quick=args.quick)  # every scenario validated here
     out = args.out or ROOT / ("data/quick/sweep" if args.quick else "data/sweep")
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a folder")

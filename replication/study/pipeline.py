@@ -124,11 +124,11 @@ def ensure_comparison(data: Path, quick: bool, jobs: int | None) -> None:
 
 
 def ensure_sweep(data: Path, out: Path, quick: bool, jobs: int | None) -> None:
-    from . import sweep
+    from . import sweep, sweep_spec
     from .runs import Context
     from .sweep_section import beyond_sec_iv
 
-    spec = sweep.load_spec(None, quick=quick)
+    spec = sweep_spec.load_spec(None, quick=quick)
     log(f"sweep: {len(spec.scenarios)} scenarios, {len(sweep.task_list(spec))} tasks")
     res = sweep.run_sweep(spec, data / "sweep", jobs=jobs, figures=False)
     log(f"sweep: {res.computed} computed, {res.cached} cached, {len(res.failures)} failed")
