@@ -51,9 +51,9 @@ JIT = dict(cache=True, error_model="numpy")
 class Env(NamedTuple):
     """The MDP tables plus what the feasibility mask needs."""
 
-    uav_next: np.ndarray  #: (U, 5) int32
+    uav_next: np.ndarray  #: (U, 5) uint32 (unsigned: see the kernel)
     uav_off: np.ndarray  #: (U, 5) bool
-    eave_next: np.ndarray  #: (E, 5) int32
+    eave_next: np.ndarray  #: (E, 5) uint32
     secrecy: np.ndarray  #: (U, E) R_sec, Eq. (7)
     r_d: np.ndarray  #: (U,) ζ / d_u, Eq. (16)
     d_l: np.ndarray  #: (U,) distance to the landing point [m]
@@ -103,9 +103,9 @@ def make_env(tables) -> Env:
     for k in range(3):
         ok = (~tables.uav_off) & (nsteps <= steps[:, None] + 1 - k)
         mbits[:, k] = (ok * (1 << np.arange(5))[None, :]).sum(axis=1)
-    return Env(np.ascontiguousarray(tables.uav_next, np.int32),
+    return Env(np.ascontiguousarray(tables.uav_next, np.uint32),
                np.ascontiguousarray(tables.uav_off, np.bool_),
-               np.ascontiguousarray(tables.eave_next, np.int32),
+               np.ascontiguousarray(tables.eave_next, np.uint32),
                np.ascontiguousarray(tables.secrecy, np.float64),
                np.ascontiguousarray(tables.r_d, np.float64),
                np.ascontiguousarray(tables.d_l, np.float64),
@@ -223,8 +223,10 @@ def compiled(st: Structure):
         r_f = par.r_f
         alpha = par.alpha
         for ep in range(n_episodes):
-            u = env.start
-            e = env.eave_start
+            # point indices are unsigned (as are the next-point tables): numba then indexes
+            # without the negative-index correction, which sat on every step's critical path
+            u = np.uint32(env.start)
+            e = np.uint32(env.eave_start)
             sec_sum = secrecy[u, e]
             landed = False
             steps = 0
@@ -236,8 +238,8 @@ def compiled(st: Structure):
             c_cnt = 0
             # landing mode 1: deferred update
             l_t = 0
-            l_u = 0
-            l_e = 0
+            l_u = np.uint32(0)
+            l_e = np.uint32(0)
             l_a = 0
             l_target = 0.0
             disc = 1.0
