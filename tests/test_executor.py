@@ -236,15 +236,16 @@ def test_corrupt_cache_entries_are_recomputed_never_executed(tmp_path, reference
     assert run_tasks(sim, tasks, jobs=2, cache_dir=cache, progress=False).cached == 6
 
 
-def test_unreachable_scheduler_is_one_line(capfd):
+def test_unreachable_scheduler_is_one_line(capfd, tmp_path):
     with socket.socket() as s:  # a port with nobody listening
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     t0 = time.monotonic()
     with pytest.raises(SchedulerError) as exc:
         run_tasks(sim, specs(1), scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=2,
-                  progress=False)
+                  progress=False, cache_dir=tmp_path / "out" / "cache")
     assert time.monotonic() - t0 < 30
+    assert not (tmp_path / "out").exists()  # nothing created before the connection failed
     msg = str(exc.value)
     assert isinstance(exc.value, ValueError) and "\n" not in msg and f"127.0.0.1:{port}" in msg
     with pytest.raises(SchedulerError, match="bad scheduler address"):

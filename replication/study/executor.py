@@ -251,16 +251,21 @@ def _run_local(fn, todo, jobs, done):
 _ADDRESS = re.compile(r"^(tcp|tls)://\[?[\w.:-]+\]?:\d+$")
 
 
-def _run_dask(fn, todo, address, connect_timeout, done):
+def _connect(address, connect_timeout):
+    """A client of the Dask scheduler at ``address``, or SchedulerError (one line)."""
     try:
-        from distributed import Client, KilledWorker, as_completed
+        from distributed import Client
     except ImportError:
         raise SchedulerError("--scheduler needs dask: pip install 'dask[distributed]'") from None
     try:
-        client = Client(address, timeout=connect_timeout, set_as_default=False)
+        return Client(address, timeout=connect_timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address} within "
                              f"{connect_timeout:g} s ({_one_line(str(exc))})") from None
+
+
+def _run_dask(fn, todo, client, done):
+    from distributed import KilledWorker, as_completed
 
     def collect(futures, items):
         """done() for each; returns the (key, spec, exc) of those whose workers died."""
@@ -316,8 +321,6 @@ def run_tasks(fn: Callable[[dict], dict], tasks, *, scheduler: str | None = None
     for i, k in enumerate(keys):
         first.setdefault(k, i)  # a spec given twice runs once
     cache = Path(cache_dir) if cache_dir is not None else None
-    if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
 
     bar = tqdm(total=len(first), desc=desc, unit="task", file=sys.stderr, dynamic_ncols=True,
                disable=not progress or (not sys.stderr.isatty()
@@ -354,8 +357,12 @@ def run_tasks(fn: Callable[[dict], dict], tasks, *, scheduler: str | None = None
             bar.set_postfix(failed=len(failed), refresh=False)
 
     try:
-        if todo and scheduler:
-            _run_dask(fn, todo, scheduler, connect_timeout, done)
+        # connect before creating anything: an unreachable scheduler leaves no cache folder
+        client = _connect(scheduler, connect_timeout) if todo and scheduler else None
+        if todo and cache is not None:
+            cache.mkdir(parents=True, exist_ok=True)
+        if client is not None:
+            _run_dask(fn, todo, client, done)
         elif todo:
             n = jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                          else os.cpu_count() or 1)
