@@ -18,7 +18,8 @@ kernel's speed on exactly the twin's episodes is printed too. The last line is m
 solver_vs_kernel=<float>`` (simulated slots/s). The learner that solves problem (9)
 (:data:`replication.learning.variant.SOLVER`, kernel :mod:`replication.learning.general`) is timed
 on the same episodes, in the same run, next to the paper's kernel: the two are timed in turns,
-``--repeat`` times each, and the fastest of each counts.
+``--repeat`` times each, and the fastest of each counts. Last, SOLVER with the slot index in the
+state (ablation row S10) against the paper's time-aware kernel, on ``--episodes / 9`` episodes.
 
 Usage: ``python benchmarks/bench_training.py [--episodes N] [--twin-episodes N] [--repeat R]``
 """
@@ -147,6 +148,21 @@ def main(argv=None) -> None:
           f"{k_slots / v_cpu / 1e6:.2f} M per CPU second; {solver_sps / kernel_sps:.2f}x the "
           f"paper's kernel; target >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if solver_sps >= KERNEL_TARGET else 'MISSED'}")
+    # the slot index in the state (ablation S10; the paper's time-aware extension for the
+    # paper's kernel): a Q-table N - 1 times larger, timed the same way, in turns
+    n_ta = max(1, args.episodes // 9)
+    cfg_ta = cfg.replace(learning={"time_aware": True, "episodes": n_ta})
+    ta_runs, ta_ref = [], []
+    for _ in range(2):
+        ta_runs.append(time_variant(cfg_ta, tables, SOLVER.replace(time_aware=True), n_ta, 1)[0])
+        ta_ref.append(time_training(cfg_ta, tables, n_ta)[0])
+    ta_sps, ta_ref_sps = n_ta * slots_per_ep / min(ta_runs), n_ta * slots_per_ep / min(ta_ref)
+    q_mb = (tables.n_slots - 1) * tables.n_uav * tables.n_eave * 5 * 8 / 1e6
+    print(f"time-aware ({n_ta} episodes, Q-table {q_mb:.0f} MB instead of "
+          f"{q_mb / (tables.n_slots - 1):.2f} MB): SOLVER with the slot index (ablation S10) "
+          f"{ta_sps / 1e6:.2f} M slots/s, the paper's time-aware kernel {ta_ref_sps / 1e6:.2f} M "
+          f"slots/s ({ta_sps / ta_ref_sps:.2f}x); target >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
+          f"{'met' if ta_sps >= KERNEL_TARGET else 'MISSED'}")
     print("summary (simulated slots per wall-clock second):")
     print(f"kernel_steps_per_s={kernel_sps:.1f} python_steps_per_s={python_sps:.1f} "
           f"ratio={ratio:.2f} solver_steps_per_s={solver_sps:.1f} "
@@ -159,7 +175,8 @@ def time_variant(cfg, tables, variant: Variant, n_episodes: int, repeat: int):
     env = general.make_env(tables)
     par = variant.params(cfg, n_episodes)
     out = (np.zeros(CHUNK), np.zeros(CHUNK, np.bool_), np.zeros(CHUNK, np.int32))
-    q = np.zeros((1, tables.n_uav, tables.n_eave, 5))
+    t = tables.n_slots - 1 if variant.time_aware else 1
+    q = np.zeros((t, tables.n_uav, tables.n_eave, 5))
     nv = np.zeros(q.shape, np.int32)
     general.train_variant_chunk(q, nv, env, par, np.random.default_rng(0), 1.0, 2, *out)  # jit
     best = (float("inf"), float("inf"), 0)
