@@ -23,6 +23,7 @@ from replication.storage import recording as rl
 from replication.storage.format import logged_episodes
 from replication.storage.rerun_scene import EPISODE_SCALARS, EVAL_SCALARS
 from replication.cli import main
+from replication.cli.view import free_port
 from replication.config import RunConfig
 
 EPISODES, EVAL_EVERY, EVAL_PATHS, EVERY = 300, 100, 4, 50
@@ -260,23 +261,9 @@ def test_view_bad_range_syntax_exits_2(run_mcap):
     assert len(proc.stderr.strip().splitlines()) == 1 and "5:2" in proc.stderr
 
 
-def _free_ports(n: int) -> list[int]:
-    """n distinct free ports (the sockets stay bound until all are chosen: two probes one after
-    the other may be handed the same port)."""
-    import socket
-
-    socks = [socket.socket() for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 def test_view_web_serves_the_viewer(run_mcap, tmp_path):
-    port, grpc = _free_ports(2)
+    port = free_port()
+    grpc = free_port(avoid=port)  # two probes in a row may be handed the same port
     proc = subprocess.Popen(
         [sys.executable, "-m", "replication", "view", str(run_mcap), "--episode", "3",
          "--out", str(tmp_path / "w.rrd"), "--web", "--port", str(port), "--grpc-port", str(grpc)],
