@@ -31,7 +31,7 @@ from ..model import optimum
 from ..model.mdp import build_tables, sample_eave_paths
 from ..storage.atomic import atomic_open
 from .executor import run_tasks, spec_rng, versioned
-from .sweep_spec import BASELINES, SweepSpec, _config_dict
+from .sweep_spec import BASELINES, SweepSpec, config_dict
 
 COLUMNS = ("factor", "factor_label", "level", "scenario", "base", "policy", "seed",
            "avg_secrecy_rate", "landing_probability", "gap_closed", "exact", "n_paths",
@@ -79,12 +79,12 @@ def task_list(spec: SweepSpec) -> list[tuple[dict, dict]]:
     """(meta, task spec) per task, distinct scenarios only: baselines first per scenario."""
     out = []
     for sc in spec.scenarios:
-        cfg = _config_dict(sc.config)
+        cfg = config_dict(sc.config)
         out.append(({"scenario": sc.label, "policy": "baselines", "seed": None},
                     {"task": "baselines", "config": {"scenario": cfg["scenario"]},
                      "paths": spec.paths, "seed": spec.path_seed}))
     for sc in spec.scenarios:
-        cfg = _config_dict(sc.config)
+        cfg = config_dict(sc.config)
         for lname, variant in spec.learners:
             for seed in spec.seeds:
                 out.append(({"scenario": sc.label, "policy": lname, "seed": seed},

@@ -95,7 +95,8 @@ class SweepSpec:
 
 # ------------------------------------------------------------------ loading and validation
 
-def _config_dict(cfg: RunConfig) -> dict:
+def config_dict(cfg: RunConfig) -> dict:
+    """The sections of ``cfg`` a sweep task holds (scenario, reward, learning), as a dict."""
     d = cfg.to_dict()
     return {k: d[k] for k in _SECTIONS}
 
@@ -236,7 +237,7 @@ def parse_spec(doc: Any, name: str = "sweep", quick: bool = False) -> SweepSpec:
             raise ConfigError(f"{name}.learners.{ln}: the name of a baseline")
 
     levels = []
-    base_key = json.dumps(_config_dict(base), sort_keys=True)
+    base_key = json.dumps(config_dict(base), sort_keys=True)
     for fname, f in factors.items():
         where = f"{name}.factors.{fname}"
         f = _table(f, where)
@@ -268,7 +269,7 @@ def parse_spec(doc: Any, name: str = "sweep", quick: bool = False) -> SweepSpec:
                 check_memory(cfg, optimum=True, paths=paths)
             except ConfigError as exc:
                 raise ConfigError(f"{lwhere}: {exc}") from None
-            is_base = json.dumps(_config_dict(cfg), sort_keys=True) == base_key
+            is_base = json.dumps(config_dict(cfg), sort_keys=True) == base_key
             sc = Scenario("base" if is_base else f"{fname}={_fmt(x)}", cfg, changes)
             levels.append(Level(fname, label, float(x), sc))
     description = doc.get("description", "")
