@@ -16,6 +16,7 @@ import json
 import time
 from functools import lru_cache
 
+import numpy as np
 import pandas as pd
 
 from replication.analysis.evidence import tables_of
@@ -23,28 +24,36 @@ from replication.analysis.runs import Context, experiment_runs
 from replication.data import load_config, load_qtable
 from replication.errors import MissingDataError
 from replication.model import adaptation, optimum
+from replication.model.mdp import without_hover
 
 #: the blind policy's eave guesses (D39: the first is the primary reading)
 GUESSES = ("most_likely", "start", "stationary")
+#: how Eq. (8) scores the slots at the landing point (D48): counted (D9, primary) or 0; the
+#: suffix of the columns holding each reading's values
+HOVER = {"counted": "", "zero": "_hover0"}
 
 
 @lru_cache(maxsize=8)
 def adaptation_table(ctx: Context, name: str = "fig3_fig4") -> pd.DataFrame:
     """One row per run: alpha, seed, exact_avg_secrecy_rate, exact_landing_probability of the
-    greedy policy; blind_<guess>_rate and blind_<guess>_landing per guess; eave_dependence."""
+    greedy policy; blind_<guess>_rate and blind_<guess>_landing per guess; eave_dependence; and
+    the rates under the hover = 0 reading of D48 (suffix ``_hover0``; landing unchanged)."""
     rows = []
     for spec, p in experiment_runs(ctx, name):
         cfg = load_config(p)
         t = tables_of(cfg)
+        t0 = without_hover(t)
         pol = optimum.greedy_policy(load_qtable(p))
         sec, land = optimum.policy_expectation(t, pol)
         row = {"alpha": float(cfg.learning.alpha), "seed": spec.seed,
                "exact_avg_secrecy_rate": sec, "exact_landing_probability": land,
+               "exact_avg_secrecy_rate_hover0": optimum.policy_expectation(t0, pol)[0],
                "eave_dependence": adaptation.eave_dependence(t, pol)}
         for g in GUESSES:
-            b_sec, b_land = optimum.policy_expectation(
-                t, adaptation.blind_policy(pol, adaptation.guesses(t, g)))
+            blind = adaptation.blind_policy(pol, adaptation.guesses(t, g))
+            b_sec, b_land = optimum.policy_expectation(t, blind)
             row[f"blind_{g}_rate"], row[f"blind_{g}_landing"] = b_sec, b_land
+            row[f"blind_{g}_rate_hover0"] = optimum.policy_expectation(t0, blind)[0]
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -57,11 +66,20 @@ def _canonical_tables(ctx: Context, name: str):
 
 @lru_cache(maxsize=8)
 def references(ctx: Context, name: str = "fig3_fig4") -> dict:
-    """Exact E[Eq. (8)] of the straight line and of the open-loop optimum (both land, P = 1)."""
+    """Exact E[Eq. (8)] of the straight line, the open-loop and the online optimum (all land,
+    P = 1), under D9 (``straight_line``, ...) and under the hover = 0 reading of D48
+    (``straight_line_hover0``, ...; the optima re-optimised for it)."""
     t = _canonical_tables(ctx, name)
-    return {"straight_line": optimum.trajectory_expectation(t, optimum.straight_line(t)[0]),
-            "open_loop_optimum": optimum.trajectory_expectation(
-                t, optimum.open_loop_optimum(t)[0])}
+    out = {}
+    for suffix, tab in (("", t), ("_hover0", without_hover(t))):
+        out["straight_line" + suffix] = optimum.trajectory_expectation(
+            tab, optimum.straight_line(tab)[0])
+        out["open_loop_optimum" + suffix] = optimum.trajectory_expectation(
+            tab, optimum.open_loop_optimum(tab)[0])
+        out["online_optimum" + suffix] = optimum.online_optimum(tab).expected_average(tab)
+    straight = optimum.straight_line(t)[0]
+    out["straight_landing_slot"] = int(np.argmax(straight == t.landing)) + 1  # 1-based
+    return out
 
 
 def time_online_optimum(tables) -> dict:

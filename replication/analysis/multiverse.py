@@ -43,9 +43,9 @@ class Spread:
     def robustness(self) -> str:
         share = self.agree / self.n if self.n else 0.0
         if self.robust:
-            return (f"robust: {self.agree} of {self.n} readings ({share:.0%}) agree with the "
+            return (f"robust over its declared readings: {self.agree} of {self.n} readings ({share:.0%}) agree with the "
                     f"primary verdict (≥ {ROBUST_SHARE:.0%} required)")
-        return (f"not robust: only {self.agree} of {self.n} readings ({share:.0%}) agree with "
+        return (f"not robust over its declared readings: only {self.agree} of {self.n} readings ({share:.0%}) agree with "
                 f"the primary verdict (≥ {ROBUST_SHARE:.0%} required); {self.flip}")
 
 

@@ -39,9 +39,19 @@ def spec_curve(rows: pd.DataFrame, bands: list[tuple[float, float, str]], title:
         top, bottom = min(b_hi, hi), max(b_lo, lo)
         if top > bottom:
             ax.axhspan(bottom, top, color=_colour(verdict), alpha=0.12, lw=0)
+    # readings at another calibration point (D39, D48) are squares, the reported runs circles
+    cal = (~r["calibration"].astype(str).str.startswith("reported") if "calibration" in r
+           else pd.Series(False, index=r.index))
+    size = 14 if len(r) > 40 else 30
     for verdict, sub in r.groupby("verdict"):
-        ax.scatter(sub.index, sub["plotted"], s=14 if len(r) > 40 else 30, color=_colour(verdict),
+        on = cal[sub.index]
+        ax.scatter(sub.index[~on], sub["plotted"][~on], s=size, color=_colour(verdict),
                    label=f"{verdict} ({len(sub)})", zorder=3)
+        ax.scatter(sub.index[on], sub["plotted"][on], s=size, color=_colour(verdict),
+                   marker="s", zorder=3)
+    if cal.any():
+        ax.scatter([], [], s=size, marker="s", color="grey",
+                   label=f"another calibration point ({int(cal.sum())})")
     prim = r[r["primary"]]
     ax.scatter(prim.index, prim["plotted"], s=160, facecolors="none", edgecolors="black",
                linewidths=1.5, zorder=4, label="primary reading")

@@ -146,6 +146,15 @@ class Tables(NamedTuple):
         return self.eave_prob.shape[0] > 1
 
 
+def without_hover(tables: Tables) -> Tables:
+    """The same tables with R_sec = 0 at the landing point: Eq. (8) then counts nothing from the
+    landing slot on (still averaged over N), the reading "hover = 0" of D48 instead of D9's hover.
+    With the landing point absorbing, the UAV is there only once it has landed."""
+    sec = tables.secrecy.copy()
+    sec[tables.landing, :] = 0.0
+    return tables._replace(secrecy=sec)
+
+
 def build_tables(cfg: RunConfig) -> Tables:
     """Precompute the MDP of Sec. III for one configuration."""
     s = cfg.scenario

@@ -38,7 +38,9 @@ seed-mean secrecy curve of every α converged (as C2) and the late ξ-greedy tra
 rate (as plotted) ranks α = 0.01 highest (paired, as C3). Not stable: *not reproduced*. The
 **(9b) finding** is separate (D40): each seed's final greedy policy evaluated exactly
 (:func:`replication.model.optimum.policy_expectation`), feasible when P(9b) ≥
-``FEASIBLE_LANDING`` = 0.99 (D43), and the ranking among feasible policies.
+``FEASIBLE_LANDING`` = 0.99 (D43), and the ranking among feasible policies. The rule also
+states the verdict of D22 as first written (:func:`c4_as_first_written`, D48: the feasible
+ranking, at P(9b) ≥ 0.95, part of the verdict), since D40's split came after D22's report.
 """
 
 
@@ -59,6 +61,7 @@ CONVERGED_TOLERANCE = 0.02
 LAND_BLOCKS = 10  # last 10,000 episodes (1000-episode blocks, D19)
 LATE_BLOCKS = 20  # last 20,000 episodes
 FEASIBLE_LANDING = 0.99  # D43
+D22_FEASIBLE = 0.95  # C4's feasibility threshold in D22 as first written (D48)
 MIN_FEASIBLE_SEEDS = 2
 LAST_EVALUATIONS = 5  # D43: sampled greedy metrics over the last K stored evaluations
 BEST_ALPHA = 0.01
@@ -288,17 +291,18 @@ def claim_c3(curves: pd.DataFrame, blocks: int = LATE_BLOCKS) -> Claim:
 
 # ------------------------------------------------------------------------------------ C4
 
-def feasible_ranking(greedy_exact: pd.DataFrame, best: float = BEST_ALPHA) -> tuple[bool, list]:
+def feasible_ranking(greedy_exact: pd.DataFrame, best: float = BEST_ALPHA,
+                     threshold: float = FEASIBLE_LANDING) -> tuple[bool, list]:
     """Does α = ``best`` rank highest in exact E[Eq. (8)] among greedy policies that satisfy
-    (9b) (P ≥ FEASIBLE_LANDING)? greedy_exact: one row per (alpha, seed) with
+    (9b) (P ≥ ``threshold``)? greedy_exact: one row per (alpha, seed) with
     exact_avg_secrecy_rate, exact_landing_probability. Paired over the seeds feasible for both
     α (t-interval, D42). Returns (holds, evidence lines)."""
-    g = greedy_exact.assign(feasible=greedy_exact["exact_landing_probability"] >= FEASIBLE_LANDING)
+    g = greedy_exact.assign(feasible=greedy_exact["exact_landing_probability"] >= threshold)
     lines = []
     for a, sub in g.groupby("alpha"):
         f = sub[sub["feasible"]]
         lines.append(f"α={a:g}: {len(f)} of {len(sub)} seeds feasible (P(9b) ≥ "
-                     f"{FEASIBLE_LANDING}, mean P(9b) {sub['exact_landing_probability'].mean():.3f}), "
+                     f"{threshold}, mean P(9b) {sub['exact_landing_probability'].mean():.3f}), "
                      f"exact E[Eq. (8)] {sub['exact_avg_secrecy_rate'].mean():.4f} over all seeds"
                      + (f", {f['exact_avg_secrecy_rate'].mean():.4f} over feasible ones" if len(f) else ""))
     feas = g[g["feasible"]]
@@ -338,6 +342,21 @@ def c4_decide(curves: pd.DataFrame, blocks: int = LATE_BLOCKS,
     return verdict, conv, diffs, ls
 
 
+def c4_as_first_written(stable: bool, curve_rank: bool, feasible_rank: bool) -> str:
+    """C4's verdict under D22 before D40 split off the (9b) part (D48): reproduced when stable
+    and both rankings hold, partly when stable and one holds, else not reproduced."""
+    if stable and curve_rank and feasible_rank:
+        v = REPRODUCED
+    elif stable and (curve_rank or feasible_rank):
+        v = PARTLY + (" (only for the ξ-greedy training curve as plotted)" if curve_rank
+                      else " (only among feasible greedy policies)")
+    else:
+        v = NOT
+    return (f"under D22 as first written (the ranking among greedy policies with P(9b) ≥ "
+            f"{D22_FEASIBLE} part of the verdict) it is {v}; D40 moved the (9b) part out of the "
+            "verdict after D22's report had been read (D41)")
+
+
 def claim_c4(curves: pd.DataFrame, greedy_exact: pd.DataFrame) -> Claim:
     verdict, conv, diffs, ls = c4_decide(curves)
     if not all(conv.values()):
@@ -349,6 +368,8 @@ def claim_c4(curves: pd.DataFrame, greedy_exact: pd.DataFrame) -> Claim:
     else:
         rule = "stable; the training-curve ranking is not resolved (an interval contains 0)"
     feas_rank, feas_lines = feasible_ranking(greedy_exact)
+    rule += "; " + c4_as_first_written(all(conv.values()), verdict == REPRODUCED,
+                                       feasible_ranking(greedy_exact, threshold=D22_FEASIBLE)[0])
     means = ls.groupby("alpha")["avg_secrecy_rate"].mean()
     ev = ["stabilised: " + ", ".join(f"α={a:g}: {'yes' if c else 'no'}" for a, c in conv.items()),
           "late ξ-greedy training secrecy rate (last 20,000 episodes, as plotted) [bit/s/Hz]: "

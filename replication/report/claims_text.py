@@ -23,6 +23,12 @@ flight task). *Reproduced* when for some α the mean over seeds of the final gre
 exact E[Eq. (8)] exceeds the exact straight line and every seed has P(9b) ≥ 0.99 (D43);
 *partly* when some α exceeds the straight line only with a seed violating (9b); *not
 reproduced* otherwise.
+
+**Readings of D48** (:mod:`.readings`): C5 and C7 are also decided with the slots at the landing
+point counted 0 in Eq. (8) (``hover = "zero"``, :func:`replication.model.mdp.without_hover`,
+every reference re-optimised for it); C7's reference is also the straight line plus 5 % of the
+gap to the online optimum, or the open-loop optimum (:data:`C7_MARGINS`); and each calibration
+setting that lands is a C7 reading of its own.
 """
 
 from __future__ import annotations
@@ -31,23 +37,38 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import metrics
+from replication.analysis.adaptation import HOVER
 from replication.report.claims import (FEASIBLE_LANDING, NOT, PARTLY, REPRODUCED, Claim,
                                        fmt_ci, unresolved)
 
 C6_BUDGET_S = 60.0
+#: what "optimises the secrecy rate" must exceed (D48; the first is the primary reading)
+C7_MARGINS = ("straight_line", "gap_5pct", "open_loop_optimum")
+C7_GAP_SHARE = 0.05
+
+
+def c7_reference(refs: dict, margin: str = "straight_line", hover: str = "counted") -> float:
+    """The exact value C7's greedy policies must exceed under one reading (D48)."""
+    sfx = HOVER[hover]
+    straight = refs["straight_line" + sfx]
+    if margin == "gap_5pct":
+        return straight + C7_GAP_SHARE * (refs["online_optimum" + sfx] - straight)
+    return refs[margin + sfx]
 
 
 def adaptation_diffs(table: pd.DataFrame, guess: str = "most_likely",
-                     min_landing: float | None = None) -> dict:
+                     min_landing: float | None = None, hover: str = "counted") -> dict:
     """{α: (mean of greedy minus blind E[Eq. (8)] over seeds, low, high)}, paired t (D42);
-    only seeds with P(9b) ≥ ``min_landing`` when it is given (α without such seeds left out)."""
+    only seeds with P(9b) ≥ ``min_landing`` when it is given (α without such seeds left out);
+    ``hover``: how Eq. (8) scores the slots at the landing point (D48)."""
+    sfx = HOVER[hover]
     out = {}
     for a, sub in table.groupby("alpha"):
         if min_landing is not None:
             sub = sub[sub["exact_landing_probability"] >= min_landing]
         if len(sub):
             out[float(a)] = metrics.paired_t_ci(
-                (sub["exact_avg_secrecy_rate"] - sub[f"blind_{guess}_rate"]).to_numpy())
+                (sub["exact_avg_secrecy_rate" + sfx] - sub[f"blind_{guess}_rate" + sfx]).to_numpy())
     return out
 
 
@@ -110,9 +131,11 @@ def claim_c6(cost: dict) -> Claim:
 
 
 def c7_decide(table: pd.DataFrame, straight: float,
-              min_landing: float = FEASIBLE_LANDING) -> tuple[str, float]:
-    """(verdict, largest mean greedy E[Eq. (8)] minus straight line over α)."""
-    g = table.groupby("alpha").agg(rate=("exact_avg_secrecy_rate", "mean"),
+              min_landing: float = FEASIBLE_LANDING,
+              rate: str = "exact_avg_secrecy_rate") -> tuple[str, float]:
+    """(verdict, largest mean greedy E[Eq. (8)] minus the reference ``straight`` over α);
+    ``rate``: the column holding the policies' exact values under the reading."""
+    g = table.groupby("alpha").agg(rate=(rate, "mean"),
                                    worst=("exact_landing_probability", "min"))
     above = g[g["rate"] > straight]
     stat = float((g["rate"] - straight).max())
@@ -135,8 +158,35 @@ def claim_c7(table: pd.DataFrame, refs: dict) -> Claim:
     ev = [f"α={a:g}: {r.rate:.4f} bit/s/Hz, {int(r.feasible)} of {int(r.n)} seeds with P(9b) ≥ "
           f"{FEASIBLE_LANDING} (lowest P(9b) {r.worst:.3f})" for a, r in g.iterrows()]
     ev.append(f"straight line {refs['straight_line']:.4f} (exact, lands)")
+    if "exact_avg_secrecy_rate_hover0" in table:
+        h0 = table.groupby("alpha")["exact_avg_secrecy_rate_hover0"].mean()
+        ev.append("with the slots at the landing point counted 0 (hover = 0, D48): "
+                  + ", ".join(f"α={a:g}: {v:.4f}" for a, v in h0.items())
+                  + f"; straight line {refs['straight_line_hover0']:.4f}, open-loop optimum "
+                  f"{refs['open_loop_optimum_hover0']:.4f}, online optimum "
+                  f"{refs['online_optimum_hover0']:.4f} (exact, re-optimised for it)")
     return Claim("C7", "Sec. V", "the agent learns a trajectory that optimises the secrecy "
                  "rate and completes its flight task", verdict, rule, ev, {"statistic": stat})
+
+
+def c7_calibration_line(rows: pd.DataFrame, cal_rows: pd.DataFrame, refs: dict) -> str:
+    """What C7's calibration readings that reproduce are (D48): their margin over the straight
+    line, where their greedy flights land (sampled) and how far the open-loop optimum is."""
+    cal = rows[~rows["calibration"].str.startswith("reported")]
+    won = cal[cal["verdict"] == REPRODUCED]
+    if not len(won):
+        return f"no calibration reading reproduces C7 (of {len(cal)})"
+    slots = []
+    for label in won["calibration"]:
+        z, e, q = (float(part.split("=")[1]) for part in label.split(", "))
+        sub = cal_rows[(cal_rows["zeta"] == z) & (cal_rows["eta"] == e) & (cal_rows["q0"] == q)]
+        slots.append(float(sub["greedy_landing_slot"].mean()))
+    return (f"{len(won)} of {len(cal)} calibration readings reproduce C7: they beat the straight "
+            f"line by {won['statistic'].min():.5f} to {won['statistic'].max():.5f} bit/s/Hz "
+            f"(exact), their greedy flights land at mean slot {min(slots):.0f} to "
+            f"{max(slots):.0f} (sampled; the straight line lands at slot "
+            f"{refs['straight_landing_slot']}), while the open-loop optimum is "
+            f"{refs['open_loop_optimum'] - refs['straight_line']:.4f} above the straight line")
 
 
 def stat_or_nan(values) -> float:

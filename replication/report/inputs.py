@@ -9,6 +9,7 @@ import pandas as pd
 
 from dataclasses import replace
 
+from replication import experiments
 from replication.analysis import adaptation, evidence, multiverse, runs
 from replication.analysis.runs import Context
 from replication.data import load_config
@@ -48,7 +49,13 @@ def claim_readings(ctx: Context) -> dict[str, pd.DataFrame]:
     return {"C1": readings.c1(fig2_paths(ctx), runs.calibration_table(ctx)),
             "C2": readings.c2(cv), "C3": readings.c3(cv), "C4": readings.c4(cv),
             "C5": readings.c5(ad), "C6": readings.c6(adaptation.online_cost(ctx)),
-            "C7": readings.c7(ad, adaptation.references(ctx)["straight_line"])}
+            "C7": readings.c7(ad, adaptation.references(ctx), runs.calibration_table(ctx),
+                              _calibration_alpha(ctx))}
+
+
+def _calibration_alpha(ctx: Context) -> float:
+    """The α every calibration run trains with (D3-D5)."""
+    return float(experiments.load("calibration", quick=ctx.quick).runs[0].config.learning.alpha)
 
 
 @lru_cache(maxsize=4)
@@ -63,7 +70,9 @@ def decided_claims(ctx: Context) -> tuple[claims.Claim, ...]:
                claims_text.claim_c6(adaptation.online_cost(ctx)),
                claims_text.claim_c7(ad, refs))
     rd = claim_readings(ctx)
-    return tuple(replace(c, spread=multiverse.spread(rd[c.id], readings.DIMENSIONS[c.id]))
+    c7_line = claims_text.c7_calibration_line(rd["C7"], runs.calibration_table(ctx), refs)
+    return tuple(replace(c, spread=multiverse.spread(rd[c.id], readings.DIMENSIONS[c.id]),
+                         evidence=c.evidence + ([c7_line] if c.id == "C7" else []))
                  for c in decided)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import calibration
-from replication.analysis.adaptation import GUESSES
+from replication.analysis.adaptation import GUESSES, HOVER
 from replication.report import claims, claims_text
 from replication.report.claims import NOT, PARTLY, REPRODUCED
 
@@ -29,15 +29,16 @@ LATE_WINDOW = (5, 10, 20, 50)
 C6_BUDGET = (1.0, 10.0, 60.0, 600.0)
 C7_FEASIBLE = (0.95, 0.99, 0.999)
 REPORTED = "reported (fig2 runs)"
+REPORTED_C7 = "reported (fig3_fig4 runs)"
 
 DIMENSIONS = {
     "C1": ["vicinity_m", "linger_slots", "late_fraction", "approach_m", "calibration"],
     "C2": ["landing_threshold", "tolerance", "window_blocks"],
     "C3": ["late_blocks"],
     "C4": ["late_blocks", "tolerance"],
-    "C5": ["blind_guess"],
+    "C5": ["blind_guess", "hover"],
     "C6": ["budget_s"],
-    "C7": ["feasible_landing"],
+    "C7": ["feasible_landing", "margin", "hover", "calibration"],
 }
 STATISTIC = {
     "C1": "fraction of greedy flights showing the behaviour",
@@ -46,7 +47,7 @@ STATISTIC = {
     "C4": "smallest lower end of the paired intervals (secrecy rate)",
     "C5": "smallest lower end of greedy minus blind (bit/s/Hz)",
     "C6": "online optimum's time / budget",
-    "C7": "best mean greedy E[Eq. (8)] minus straight line",
+    "C7": "best mean greedy E[Eq. (8)] − reference",
 }
 
 
@@ -135,10 +136,11 @@ def c4(curves: pd.DataFrame) -> pd.DataFrame:
 def c5(table: pd.DataFrame) -> pd.DataFrame:
     n = int(table.groupby("alpha")["seed"].nunique().min())
     rows = []
-    for g in GUESSES:
-        diffs = claims_text.adaptation_diffs(table, g)
-        rows.append({"blind_guess": g, "statistic": _lowest(diffs),
-                     "verdict": claims_text.c5_decide(diffs, n), "primary": g == GUESSES[0]})
+    for g, h in itertools.product(GUESSES, HOVER):
+        diffs = claims_text.adaptation_diffs(table, g, hover=h)
+        rows.append({"blind_guess": g, "hover": h, "statistic": _lowest(diffs),
+                     "verdict": claims_text.c5_decide(diffs, n),
+                     "primary": (g, h) == (GUESSES[0], "counted")})
     return pd.DataFrame(rows)
 
 
@@ -148,10 +150,28 @@ def c6(cost: dict) -> pd.DataFrame:
                           "primary": b == claims_text.C6_BUDGET_S} for b in C6_BUDGET])
 
 
-def c7(table: pd.DataFrame, straight: float) -> pd.DataFrame:
+def c7(table: pd.DataFrame, refs: dict, cal_rows: pd.DataFrame | None = None,
+       cal_alpha: float = float("nan")) -> pd.DataFrame:
+    """C7 readings (D48): feasibility threshold x margin x hover on the fig3_fig4 runs, then each
+    calibration setting that lands on ≥ 95 % of its greedy paths (as C1's calibration readings),
+    at the primary threshold and margin, D9's hover (its per-seed exact values; one α,
+    ``cal_alpha``, so "for some α" is that α)."""
     rows = []
-    for f in C7_FEASIBLE:
-        verdict, stat = claims_text.c7_decide(table, straight, f)
-        rows.append({"feasible_landing": f, "statistic": stat, "verdict": verdict,
-                     "primary": f == claims.FEASIBLE_LANDING})
+    for f, m, h in itertools.product(C7_FEASIBLE, claims_text.C7_MARGINS, HOVER):
+        verdict, stat = claims_text.c7_decide(table, claims_text.c7_reference(refs, m, h), f,
+                                              "exact_avg_secrecy_rate" + HOVER[h])
+        rows.append({"feasible_landing": f, "margin": m, "hover": h, "calibration": REPORTED_C7,
+                     "statistic": stat, "verdict": verdict,
+                     "primary": (f, m, h) == (claims.FEASIBLE_LANDING, claims_text.C7_MARGINS[0],
+                                              "counted")})
+    if cal_rows is not None and len(cal_rows):
+        agg = calibration.aggregate(cal_rows)
+        for _, s in agg[agg["greedy_landing_rate"] >= calibration.MIN_LANDING].iterrows():
+            sub = cal_rows[(cal_rows["zeta"] == s.zeta) & (cal_rows["eta"] == s.eta)
+                           & (cal_rows["q0"] == s.q0)].assign(alpha=cal_alpha)
+            verdict, stat = claims_text.c7_decide(sub, refs["straight_line"])
+            rows.append({"feasible_landing": claims.FEASIBLE_LANDING,
+                         "margin": claims_text.C7_MARGINS[0], "hover": "counted",
+                         "calibration": f"ζ={s.zeta:g}, η={s.eta:g}, q0={s.q0:g}",
+                         "statistic": stat, "verdict": verdict, "primary": False})
     return pd.DataFrame(rows)

@@ -355,3 +355,26 @@ def test_step_reward_is_the_paper_weighted_reward():
         r, landed = mdp.step_reward(TABLES, CFG, un, en, off, t)
         assert (r, landed) == mdp.reward(*tables_args(TABLES), w, mdp.Terms.of(w), 0.5, 0, un,
                                          en, off, t - 1)
+
+
+def test_without_hover_zeroes_only_the_landing_row_and_scores_the_flight_slots():
+    """D48's hover = 0 reading: Eq. (8) of the straight line is the mean over N of E[R_sec] in
+    the slots before it reaches the landing point (hand-summed from the eave marginals)."""
+    from replication.model import optimum
+    from replication.model.mdp import without_hover
+
+    t = mdp.build_tables(RunConfig())
+    t0 = without_hover(t)
+    assert np.all(t0.secrecy[t.landing] == 0.0)
+    rows = np.arange(t.n_uav) != t.landing
+    assert np.array_equal(t0.secrecy[rows], t.secrecy[rows])
+    assert np.any(t.secrecy[t.landing] > 0)  # the original is untouched
+    traj = optimum.straight_line(t)[0]
+    marg = optimum.eave_marginals(t)
+    first = int(np.argmax(traj == t.landing))  # 0-based slot of arrival
+    assert first == 24  # 12 + 12 grid steps of 5 m from (-30, -30) m to (30, 30) m: slot 25
+    flight = sum(float(t.secrecy[traj[s]] @ marg[s]) for s in range(first)) / t.n_slots
+    assert optimum.trajectory_expectation(t0, traj) == pytest.approx(flight, rel=1e-12)
+    hover = sum(float(t.secrecy[t.landing] @ marg[s]) for s in range(first, t.n_slots))
+    assert optimum.trajectory_expectation(t, traj) == pytest.approx(
+        flight + hover / t.n_slots, rel=1e-12)

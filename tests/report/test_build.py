@@ -143,3 +143,14 @@ def test_split_rewards_adds_up_on_the_sample():
     df = evidence.split_rewards(evidence.tables_of(cfg), cfg, load_steps(p, slice(0, 500)))
     assert np.allclose(df[list(evidence.TERMS)].sum(axis=1), df["logged"], rtol=1e-4, atol=5)
     assert set(df["r_f"].unique()) <= {0.0, cfg.reward.r_f}
+
+
+def test_header_lists_each_experiments_seeds_and_the_bootstrap_factor():
+    from replication.report.sections import header
+    text = header.seeds_text(quick=False)
+    assert "fig3_fig4 10 seeds (0-9) x 200,000 episodes" in text
+    assert "calibration 2 seeds (100, 101) x 200,000 episodes" in text
+    assert header.seeds_text(quick=True).count("calibration 1 seed (100)") == 1
+    # t_{0.975,4} / z_{0.975} * sqrt(5/4) = 2.7764 / 1.9600 * 1.1180
+    assert header.undercover(5) == pytest.approx(1.5838, abs=1e-4)
+    assert header.undercover(10) == pytest.approx(1.2166, abs=1e-4)

@@ -109,3 +109,70 @@ def test_readings_of_c2_to_c4_have_one_primary_matching_the_rule():
     assert r3.loc[r3.primary, "verdict"].item() == claims.claim_c3(cv).verdict
     assert r4.loc[r4.primary, "verdict"].item() == claims.claim_c4(cv, pd.DataFrame(
         columns=["alpha", "seed", "exact_avg_secrecy_rate", "exact_landing_probability"])).verdict
+
+
+REFS_D48 = {"straight_line": 0.09, "open_loop_optimum": 0.105, "online_optimum": 0.19,
+            "straight_line_hover0": 0.01, "open_loop_optimum_hover0": 0.104,
+            "online_optimum_hover0": 0.189, "straight_landing_slot": 25}
+
+
+def test_c7_references_per_margin_and_hover():
+    assert claims_text.c7_reference(REFS_D48) == 0.09
+    assert claims_text.c7_reference(REFS_D48, "gap_5pct") == pytest.approx(0.09 + 0.05 * 0.10)
+    assert claims_text.c7_reference(REFS_D48, "open_loop_optimum", "zero") == 0.104
+    assert claims_text.c7_reference(REFS_D48, "gap_5pct", "zero") == pytest.approx(
+        0.01 + 0.05 * 0.179)
+
+
+def test_c7_readings_cover_threshold_margin_hover_and_calibration():
+    # greedy 0.1 (D9) and 0.05 (hover = 0), every seed lands: above the straight line under
+    # both readings, below the open-loop optimum under both, above straight + 5 % gap (0.095)
+    t = adapt({0.01: [0.0, 0.0]}).assign(exact_avg_secrecy_rate_hover0=0.05)
+    other = {"greedy_avg_secrecy_rate": 0.09, "behaviour": 0.0, "approach": 1.0, "linger": 0.0,
+             "late_landing": 0.0, "train_landing_rate": 1.0, "train_return": 3000.0}
+    cal = pd.DataFrame([
+        {"zeta": 300.0, "eta": 3.0, "q0": 30.0, "seed": s, "greedy_landing_rate": 1.0,
+         "greedy_landing_slot": 25.0, "exact_avg_secrecy_rate": 0.0902,
+         "exact_landing_probability": 1.0, **other} for s in (100, 101)] + [
+        {"zeta": 3000.0, "eta": 3.0, "q0": 30.0, "seed": s, "greedy_landing_rate": 0.2,
+         "greedy_landing_slot": 90.0, "exact_avg_secrecy_rate": 0.2,
+         "exact_landing_probability": 0.2, **other} for s in (100, 101)])
+    r = readings.c7(t, REFS_D48, cal, 0.3)
+    fig = r[r["calibration"] == readings.REPORTED_C7]
+    assert len(fig) == 18 and fig["primary"].sum() == 1
+    v = fig.set_index(["feasible_landing", "margin", "hover"])["verdict"]
+    assert v[(0.99, "straight_line", "counted")] == claims.REPRODUCED
+    assert v[(0.99, "gap_5pct", "counted")] == claims.REPRODUCED
+    assert v[(0.99, "open_loop_optimum", "counted")] == claims.NOT
+    assert v[(0.99, "open_loop_optimum", "zero")] == claims.NOT
+    assert v[(0.99, "straight_line", "zero")] == claims.REPRODUCED
+    cal_rows = r[r["calibration"] != readings.REPORTED_C7]  # only the setting that lands
+    assert cal_rows["calibration"].tolist() == ["ζ=300, η=3, q0=30"]
+    assert cal_rows["verdict"].tolist() == [claims.REPRODUCED]
+    assert cal_rows["statistic"].iloc[0] == pytest.approx(0.0002)
+    line = claims_text.c7_calibration_line(r, cal, REFS_D48)
+    assert line.startswith("1 of 1 calibration readings reproduce C7")
+    assert "mean slot 25 to 25" in line and "0.0150 above the straight line" in line
+
+
+@pytest.mark.parametrize("stable,curve,feasible,start", [
+    (True, True, True, "reproduced"),
+    (True, True, False, "partly (only for the ξ-greedy training curve as plotted)"),
+    (True, False, True, "partly (only among feasible greedy policies)"),
+    (False, True, True, "not reproduced"),
+    (True, False, False, "not reproduced"),
+])
+def test_c4_under_d22_as_first_written(stable, curve, feasible, start):
+    text = claims.c4_as_first_written(stable, curve, feasible)
+    assert f"P(9b) ≥ 0.95 part of the verdict) it is {start};" in text
+
+
+def test_c5_hover_reading_uses_the_hover0_columns():
+    t = adapt({0.01: [0.01, 0.012, 0.011]})
+    for k in ("most_likely", "start", "stationary"):
+        t[f"blind_{k}_rate_hover0"] = 0.2
+    t["exact_avg_secrecy_rate_hover0"] = 0.1
+    r = readings.c5(t).set_index(["blind_guess", "hover"])
+    assert r.loc[("most_likely", "counted"), "verdict"] == claims.REPRODUCED
+    assert r.loc[("most_likely", "zero"), "verdict"] == claims.NOT
+    assert r.loc[("most_likely", "zero"), "statistic"] == pytest.approx(-0.1)

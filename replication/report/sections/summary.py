@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from replication import experiments
-from replication.analysis import evidence, metrics, runs
+from replication.analysis import adaptation, evidence, metrics, runs
 from replication.analysis.runs import Context
 from replication.report import claims, inputs
 from replication.report.markdown import compare_word, num, percent
@@ -29,7 +29,7 @@ def explain(ctx: Context, claim: claims.Claim) -> str:
     if claim.verdict == claims.REPRODUCED:
         return ""
     fn = {"C1": _explain_c1, "C2": _explain_c2, "C3": _explain_c3,
-          "C4": _explain_c4}.get(claim.id)
+          "C4": _explain_c4, "C7": _explain_c7}.get(claim.id)
     return fn(ctx, claim) if fn else ""
 
 
@@ -104,8 +104,40 @@ def _explain_c2(ctx, claim) -> str:
 def _explain_c3(ctx, claim) -> str:
     d = claim.values["diffs"]
     return "; ".join(f"α=0.01 minus α={o:g} is {est:.1f}, its interval [{lo:.1f}, {hi:.1f}] "
-                     + ("above 0" if lo > 0 else "below 0" if hi < 0 else "contains 0")
+                     + ("above 0" if lo > 0 else "below 0" if hi < 0 else
+                        "contains 0" + (" (its point estimate goes against the claim)"
+                                        if est < 0 else ""))
                      for o, (est, lo, hi) in d.items()) + "."
+
+
+def _explain_c7(ctx, claim) -> str:
+    """Where C7's calibration readings reproduce, what those policies are (D48)."""
+    cal = [e for e in claim.evidence if "calibration readings reproduce C7" in e]
+    return (cal[0][0].upper() + cal[0][1:] + ".") if cal else ""
+
+
+def hover_sentence(ctx: Context) -> str:
+    """The exact values under D9 and under the hover = 0 reading of D48, side by side."""
+    refs = adaptation.references(ctx)
+    ad = adaptation.adaptation_table(ctx).groupby("alpha").mean(numeric_only=True)
+    names = ("straight_line", "open_loop_optimum", "online_optimum")
+    both = [f"{n} {refs[n]:.4f} / {refs[n + '_hover0']:.4f}" for n in names]
+    both += [f"paper's learner α={a:g} {r.exact_avg_secrecy_rate:.4f} / "
+             f"{r.exact_avg_secrecy_rate_hover0:.4f}" for a, r in ad.iterrows()]
+    straight, straight0 = refs["straight_line"], refs["straight_line_hover0"]
+    above = [a for a, r in ad.iterrows() if r.exact_avg_secrecy_rate > straight]
+    above0 = [a for a, r in ad.iterrows() if r.exact_avg_secrecy_rate_hover0 > straight0]
+    loop, loop0 = refs["open_loop_optimum"], refs["open_loop_optimum_hover0"]
+    over = sum(r.exact_avg_secrecy_rate > loop for _, r in ad.iterrows())
+    over0 = sum(r.exact_avg_secrecy_rate_hover0 > loop0 for _, r in ad.iterrows())
+    return ("Exact E[Eq. (8)] with the slots at the landing point counted (D9) / counted 0 "
+            "(hover = 0, D48; optima re-optimised for each): " + "; ".join(both)
+            + f" bit/s/Hz. The straight line earns {percent(1 - straight0 / straight)} of its "
+            f"rate hovering at the landing point; {len(above)} of {len(ad)} α's mean greedy "
+            f"policies are above it under D9, {len(above0)} of {len(ad)} under hover = 0 "
+            "(their P(9b) is the same under both); against the open-loop optimum, which "
+            f"hardly depends on the reading, {over} of {len(ad)} are above it under D9 and "
+            f"{over0} of {len(ad)} under hover = 0.")
 
 
 def _explain_c4(ctx, claim) -> str:
@@ -129,6 +161,7 @@ def summary_markdown(ctx: Context) -> str:
                      f"Rule: {c.rule}." + (f" {why}" if why else "")
                      + (f" (9b) finding: {c.finding}." if c.finding else ""))
     lines.append(distance_sentence(inputs.comparison(ctx)))
+    lines.append("- **The hover slots (D9).** " + hover_sentence(ctx))
     lines.append("- **Across every calibration setting.** "
                  + independent(ctx)["sentence"])
     lines.append("- **Held-out seeds.** " + heldout_sentence(ctx))
