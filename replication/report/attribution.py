@@ -108,9 +108,10 @@ def _chain_sentence(shapley: pd.DataFrame, chain: pd.DataFrame) -> str:
            f"[{_fmt('gap', c.loc[f.name, 'minus_shapley_ci_low'])}, "
            f"{_fmt('gap', c.loc[f.name, 'minus_shapley_ci_high'])}])"
            for f in FACTORS if c.loc[f.name, "order_matters"]]
+    seeds = int(shapley["n_seeds"].max())
     out = (f"The ablation's chain P0 → P5 is one of the {factorial(len(FACTORS))} orders "
            f"({', '.join(f.name for f in FACTORS)}; P4 is its step size and q0 steps together). "
-           f"Its steps credit: {steps}.")
+           f"Its steps credit, on the attribution's {seeds} seeds: {steps}.")
     if off:
         out += (" Its credit minus the Shapley value (paired interval) matters for "
                 + ", ".join(off) + ": for these factors the chain's credit is the order's.")

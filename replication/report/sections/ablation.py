@@ -124,8 +124,10 @@ def _path_bullets(t: pd.DataFrame) -> list[str]:
     if len(path) > 1:
         steps = [(t.loc[b].exact_gap_closed - t.loc[a].exact_gap_closed, b)
                  for a, b in zip(path, path[1:])]
+        seeds = int(t.loc[path, "n_seeds"].min())
         out.append("- **Along the path P0 → P5** (one order of the changes; the attribution "
-                   "above credits each over every order), gap closed per step: " + "; ".join(
+                   "above credits each over every order), gap closed per step on the "
+                   f"ablation's {seeds} seeds: " + "; ".join(
                        f"{b} {d:+.1%} ({t.loc[b].what.split(' + ', 1)[-1]})"
                        for d, b in steps) + ".")
     return out
@@ -137,9 +139,15 @@ def _single_change_bullets(t: pd.DataFrame) -> list[str]:
     single = [r for r in ("A1", "A2", "A3", "A4", "A5") if r in t.index]
     if single and "P0" in t.index:
         best = max(single, key=lambda r: t.loc[r].exact_gap_closed)
+        # rows that print the same gap closed (0.1 %) tie with the best
+        tied = [r for r in single if r != best and round(t.loc[r].exact_gap_closed, 3)
+                == round(t.loc[best].exact_gap_closed, 3)]
         never = [r for r in single if t.loc[r].exact_landing_probability < 0.5]
-        out.append(f"- **Single changes to the paper's learner** (A1-A5): the best, {best} "
-                   f"({t.loc[best].what}), closes {_gap(t.loc[best])}; "
+        name = (f"the best, {best} ({t.loc[best].what}), closes" if not tied else
+                " and ".join(f"{r} ({t.loc[r].what})" for r in [best, *tied])
+                + " tie as the best at the printed precision; the first closes")
+        out.append(f"- **Single changes to the paper's learner** (A1-A5): {name} "
+                   f"{_gap(t.loc[best])}; "
                    + (f"{', '.join(f'{r} ({t.loc[r].what})' for r in never)} land with "
                       "probability below 0.5." if never else
                       "every one of them lands with probability ≥ 0.5."))
@@ -157,7 +165,10 @@ def _single_change_bullets(t: pd.DataFrame) -> list[str]:
                 for r in sorted(hurt, key=lambda r: t.loc[r].exact_gap_closed)) + ".")
         if helped:
             out.append("- **Single changes to SOLVER that help**: " + "; ".join(
-                f"{r}: {t.loc[r].exact_gap_closed:.1%}" for r in helped) + ".")
+                f"{r} {t.loc[r].what.removeprefix('SOLVER ')}: {t.loc[r].exact_gap_closed:.1%}"
+                for r in helped) + f" (against SOLVER's {ref.exact_gap_closed:.1%}: SOLVER is "
+                + ("one configuration that solves (9)" if solves(ref) else "one configuration")
+                + ", not the best one found).")
         if none:
             out.append(f"- **No measurable effect** (within {NEGLIGIBLE_GAP:.0%} of SOLVER's "
                        "gap, or inside its interval): " + ", ".join(

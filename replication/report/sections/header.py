@@ -7,6 +7,9 @@ import math
 from scipy import stats
 
 from replication import experiments
+from replication.analysis import calibration, mobility
+from replication.report import claims
+from replication.report.sections import ablation
 from replication.analysis.runs import Context
 from replication.report.markdown import rel
 
@@ -40,6 +43,15 @@ def undercover(n: int) -> float:
     return float(stats.t.ppf(0.975, n - 1) / stats.norm.ppf(0.975) * math.sqrt(n / (n - 1)))
 
 
+def feasibility_text() -> str:
+    """The landing thresholds in use and where, from the constants that apply them."""
+    return ("Landing thresholds on the exact P(9b): a policy is *feasible* at ≥ "
+            f"{claims.FEASIBLE_LANDING} (D43: the claims' (9b) findings, C7 and gap closed); "
+            f"the calibration's landing test is ≥ {calibration.MIN_LANDING} (D3, D45); "
+            f"*solves (9)* (D27) requires every seed ≥ {ablation.MIN_LANDING} and the mobility "
+            f"verdict (D38) every seed ≥ {mobility.FEASIBLE}.")
+
+
 def section(ctx: Context) -> str:
     scale = ("QUICK (small-scale) run — numbers are NOT paper scale" if ctx.quick else
              "paper scale") + ": " + seeds_text(ctx.quick)
@@ -62,4 +74,5 @@ def section(ctx: Context) -> str:
         "at n = 10 seeds (D42), so read them as optimistic. Each says what "
         "it is over: *seeds* (training runs), *paths* "
         "(eavesdropper walks), or *seeds x paths* (both resampled). *Exact* values are "
-        "expectations over the eavesdropper's random walk, computed without sampling."])
+        "expectations over the eavesdropper's random walk, computed without sampling. "
+        + feasibility_text()])

@@ -116,8 +116,8 @@ def premise_sentence(verdicts: pd.DataFrame) -> str:
                 "learning pays when the movement pattern is unknown is not borne out.")
     where = ", ".join(f"{_name(r.learner)} under {_model(r.model)}" for r in wins.itertuples())
     return (f"A model-free learner beats the mis-specified planner in {len(wins)} of "
-            f"{len(wrong)} (model, learner) cases with a wrong model ({where}): there the "
-            "premise holds.")
+            f"{len(wrong)} (model, learner) cases with a wrong model ({where}): in these "
+            "cases learning without the model did better than planning with the wrong one.")
 
 
 def price_sentence(price: pd.DataFrame | None) -> str:
