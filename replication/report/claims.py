@@ -190,6 +190,19 @@ def c2_passes(curves: pd.DataFrame, landing: float = C2_LANDING,
     return out
 
 
+def peak_landing_line(greedy: pd.DataFrame) -> str:
+    """Per α, the highest seed-mean greedy landing rate over the stored evaluations (sampled
+    paths) and where it was, against the last K evaluations' mean: learned, then lost?"""
+    parts = []
+    for a, sub in greedy.groupby("alpha"):
+        curve = sub.groupby("episode")["landing_rate"].mean()
+        last = curve.iloc[-LAST_EVALUATIONS:].mean()
+        parts.append(f"α={a:g}: {curve.max():.3f} at episode {int(curve.idxmax()):,}, "
+                     f"{last:.3f} over the last {LAST_EVALUATIONS}")
+    return ("highest seed-mean greedy landing rate over the stored evaluations (sampled paths) "
+            "against the end of training: " + "; ".join(parts))
+
+
 def count_verdict(k: int, n: int) -> str:
     return REPRODUCED if k == n else PARTLY if k else NOT
 
@@ -211,6 +224,7 @@ def claim_c2(curves: pd.DataFrame, greedy_exact: pd.DataFrame | None = None,
         ev.append(txt + (" → passes" if ok else " → fails"))
     if greedy is not None:
         ev += last_evaluations_lines(greedy)
+        ev.append(peak_landing_line(greedy))
     k = sum(ok for *_, ok in res.values())
     rule = (f"{k} of {len(res)} α pass (converged and training landing rate ≥ {C2_LANDING}); "
             "convergence alone passes nothing")

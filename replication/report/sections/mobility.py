@@ -81,6 +81,10 @@ def value_sentence(table: pd.DataFrame) -> str:
     if zero:
         text += (" Under " + ", ".join(_model(m) for m in zero) + " the planner's model is the "
                  "true one and the two coincide exactly.")
+    if "two_eaves" in pos:
+        text += (f" Under {_model('two_eaves')} the planner also observes eave 1 only (D37), "
+                 "while the learners observe both (D36): that value is the one of observing and "
+                 "modelling the second eave, not of the walk model alone.")
     return text
 
 
