@@ -186,3 +186,12 @@ def test_c4_feasibility_finding(table, holds):
 def test_feasible_ranking_names_missing_feasible_seeds():
     holds, lines = claims.feasible_ranking(greedy(NEVER_LANDS))
     assert not holds and any("0 feasible seeds" in line for line in lines)
+
+
+def test_peak_landing_line_reports_the_peak_and_the_end():
+    rows = [{"alpha": 0.1, "seed": s, "episode": e, "landing_rate": r, "avg_secrecy_rate": 0.1}
+            for s in (0, 1) for e, r in zip(range(1000, 8001, 1000),
+                                            [0.2, 0.9 + 0.1 * s, 0.5, 0.4, 0.4, 0.4, 0.4, 0.4])]
+    line = claims.peak_landing_line(pd.DataFrame(rows))
+    # the seed mean peaks at (0.9 + 1.0) / 2 at episode 2000; the last five evaluations: 0.4
+    assert line.endswith("α=0.1: 0.950 at episode 2,000, 0.400 over the last 5")
