@@ -80,6 +80,23 @@ def c5_decide(diffs: dict, n_seeds: int) -> str:
     return unresolved(n_seeds)
 
 
+def c5_power_lines(table: pd.DataFrame, diffs: dict, guess: str = "most_likely") -> list[str]:
+    """D42 for C5: per α whose interval contains 0, the seeds a paired t-test (5 %, power 0.8)
+    would need at the observed mean and spread of greedy minus blind."""
+    out = []
+    for a, (est, lo, hi) in diffs.items():
+        if lo > 0 or hi < 0:
+            continue
+        sub = table[np.isclose(table["alpha"], a)]
+        d = (sub["exact_avg_secrecy_rate"] - sub[f"blind_{guess}_rate"]).to_numpy(float)
+        need = metrics.seeds_needed(float(d.mean()), float(d.std(ddof=1)))
+        out.append(f"α={a:g} greedy minus blind: mean {d.mean():+.4f}, spread {d.std(ddof=1):.4f} "
+                   f"over {len(d)} seeds → " + (f"{need} seeds would resolve it (paired t-test, "
+                                                 "5 %, power 0.8)" if need else
+                                                 "no number of seeds resolves a zero mean"))
+    return out
+
+
 def claim_c5(table: pd.DataFrame, refs: dict) -> Claim:
     """table: :func:`replication.analysis.adaptation.adaptation_table`; refs: its references."""
     n = int(table.groupby("alpha")["seed"].nunique().min())
@@ -98,6 +115,7 @@ def claim_c5(table: pd.DataFrame, refs: dict) -> Claim:
               f"{refs['open_loop_optimum']:.4f}, straight line {refs['straight_line']:.4f} "
               f"(exact); {sum(means['exact_avg_secrecy_rate'] > refs['open_loop_optimum'])} of "
               f"{len(means)} α's greedy policies beat the open-loop optimum on average")
+    ev += c5_power_lines(table, diffs)
     feas = adaptation_diffs(table, min_landing=FEASIBLE_LANDING)
     n_feas = table[table["exact_landing_probability"] >= FEASIBLE_LANDING].groupby("alpha").size()
     finding = ("over the seeds whose greedy policy satisfies (9b) (P ≥ "
@@ -128,6 +146,16 @@ def claim_c6(cost: dict) -> Claim:
                "Q-learning needs neither, so the motivation holds only for an unknown walk model")
     return Claim("C6", "Sec. II", "solving (9) needs the eave's path in advance and is too "
                  "costly, hence Q-learning", verdict, rule, ev, dict(cost), finding)
+
+
+def c6_wrong_model_sentence(verdicts: pd.DataFrame) -> str:
+    """The other half of C6's motivation (D40): with a wrong walk model (the mobility study,
+    D37-D38), where model-free learning beat the mis-specified planner."""
+    wrong = verdicts[verdicts["model"] != "uniform"]
+    wins = wrong[wrong["verdict"] == "beats"]
+    return (f"when the planner's walk model is wrong (section \"Does being model-free pay?\", "
+            f"{wrong['model'].nunique()} models), a model-free learner beats it in {len(wins)} "
+            f"of {len(wrong)} (model, learner) cases")
 
 
 def c7_decide(table: pd.DataFrame, straight: float,

@@ -15,6 +15,7 @@ from replication.analysis.runs import Context
 from replication.data import load_config
 from replication.model import optimum
 from replication.report import claims, claims_text, readings
+from replication.report.sections import mobility
 
 
 @lru_cache(maxsize=4)
@@ -71,8 +72,10 @@ def decided_claims(ctx: Context) -> tuple[claims.Claim, ...]:
                claims_text.claim_c7(ad, refs))
     rd = claim_readings(ctx)
     c7_line = claims_text.c7_calibration_line(rd["C7"], runs.calibration_table(ctx), refs)
+    c6_more = claims_text.c6_wrong_model_sentence(mobility.read(ctx)["verdicts"])
     return tuple(replace(c, spread=multiverse.spread(rd[c.id], readings.DIMENSIONS[c.id]),
-                         evidence=c.evidence + ([c7_line] if c.id == "C7" else []))
+                         evidence=c.evidence + ([c7_line] if c.id == "C7" else []),
+                         finding=c.finding + (f"; {c6_more}" if c.id == "C6" else ""))
                  for c in decided)
 
 

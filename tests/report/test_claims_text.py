@@ -176,3 +176,27 @@ def test_c5_hover_reading_uses_the_hover0_columns():
     assert r.loc[("most_likely", "counted"), "verdict"] == claims.REPRODUCED
     assert r.loc[("most_likely", "zero"), "verdict"] == claims.NOT
     assert r.loc[("most_likely", "zero"), "statistic"] == pytest.approx(-0.1)
+
+
+def test_c5_power_line_for_an_interval_containing_zero():
+    from replication.analysis import metrics
+    t = adapt({0.1: [0.01, -0.005, 0.02]})
+    diffs = claims_text.adaptation_diffs(t)
+    (line,) = claims_text.c5_power_lines(t, diffs)
+    d = np.array([0.01, -0.005, 0.02])
+    need = metrics.seeds_needed(d.mean(), d.std(ddof=1))
+    assert need is not None and need > 3
+    assert line == (f"α=0.1 greedy minus blind: mean +0.0083, spread 0.0126 over 3 seeds → "
+                    f"{need} seeds would resolve it (paired t-test, 5 %, power 0.8)")
+    resolved = adapt({0.1: [0.01, 0.011, 0.012]})
+    assert claims_text.c5_power_lines(resolved, claims_text.adaptation_diffs(resolved)) == []
+
+
+def test_c6_wrong_model_sentence_counts_only_wrong_models():
+    v = pd.DataFrame([{"model": m, "learner": l, "verdict": verdict}
+                      for m, l, verdict in [("uniform", "a", "beats"), ("lazy", "a", "beats"),
+                                            ("lazy", "b", "falls short"),
+                                            ("drift", "a", "no difference"),
+                                            ("drift", "b", "beats")]])
+    assert claims_text.c6_wrong_model_sentence(v).endswith(
+        "2 models), a model-free learner beats it in 2 of 4 (model, learner) cases")
