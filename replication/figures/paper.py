@@ -153,16 +153,18 @@ def fig4_secrecy_rate(curves: pd.DataFrame, greedy: pd.DataFrame | None = None,
     open_loop_optimum, online_optimum: exact rates) are drawn as horizontal lines on the rate
     panels."""
     n = 1 if greedy is None else 3
-    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 5.4), squeeze=False)
     ax = axes[0, 0]
-    _reference_lines(axes[0, :min(n, 2)], references)
     _band_plot(ax, curves, "avg_secrecy_rate")
+    _reference_lines([ax], references)
     ax.set_xlabel("training episodes")
     ax.set_ylabel("average secrecy rate [bit/s/Hz]")
-    ax.set_title("Fig. 4: training episodes (ξ-greedy), per 1000 episodes", fontsize=10)
+    ax.set_title("Fig. 4: average secrecy rate of the training episodes (ξ-greedy), per 1000 "
+                 "episodes", fontsize=10)
     if greedy is not None:
         ax = axes[0, 1]
         _band_plot(ax, greedy, "avg_secrecy_rate")
+        _reference_lines([ax], references)
         ax.set_xlabel("training episodes")
         ax.set_ylabel("average secrecy rate [bit/s/Hz]")
         ax.set_title("greedy policy on the fixed evaluation paths", fontsize=10)
@@ -176,12 +178,38 @@ def fig4_secrecy_rate(curves: pd.DataFrame, greedy: pd.DataFrame | None = None,
     return fig
 
 
+#: references are taken into the axis from the lowest up while each lies at most this many
+#: spans (of what is already on the axis) above it; the rest are named, not drawn, so that the
+#: differences between the curves stay visible
+FAR_ABOVE = 1.5
+
+
 def _reference_lines(axes, references: dict[str, float] | None) -> None:
-    for key, (text, ls) in REFERENCE_STYLES.items():
-        if references and key in references:
-            for ax in axes:
-                ax.axhline(references[key], color="k", ls=ls, lw=1.0,
-                           label=f"{text} ({references[key]:.4f})")
+    """Exact references as horizontal lines on each axis (drawn after its curves), and the
+    legend redrawn with them."""
+    if not references:
+        return
+    keys = sorted((k for k in REFERENCE_STYLES if k in references), key=lambda k: references[k])
+    for ax in axes:
+        lo, hi = ax.get_ylim()
+        drawn = set()
+        for k in keys:
+            if references[k] <= hi + FAR_ABOVE * (hi - lo):
+                drawn.add(k)
+                hi = max(hi, references[k])
+            else:
+                break
+        for key, (text, ls) in REFERENCE_STYLES.items():
+            if key not in references:
+                continue
+            v = references[key]
+            if key in drawn:
+                ax.axhline(v, color="k", ls=ls, lw=1.0, label=f"{text} ({v:.4f})")
+            else:
+                ax.plot([], [], color="k", ls=ls, lw=1.0,
+                        label=f"{text} ({v:.4f}, above the axis)")
+        ax.legend(fontsize=7, title=BAND_NOTE, title_fontsize=7, loc="upper center",
+                  bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
 
 
 def fig2_title(r: dict, path: int = 0) -> str:

@@ -38,11 +38,24 @@ def test_fig2_title_names_the_failed_tests():
 
 def test_fig4_reference_lines():
     curves = pd.DataFrame({"alpha": 0.3, "seed": [0, 0, 1, 1], "episode": [1000, 2000] * 2,
-                           "avg_secrecy_rate": [0.07, 0.071, 0.069, 0.072]})
+                           "avg_secrecy_rate": [0.07, 0.083, 0.069, 0.08]})
     refs = {"straight_line": 0.0854, "open_loop_optimum": 0.0893, "online_optimum": 0.1880}
     fig = fig4_secrecy_rate(curves, references=refs)
     ys = sorted(round(line.get_ydata()[0], 4) for line in fig.axes[0].get_lines()
                 if len(set(line.get_ydata())) == 1 and len(line.get_ydata()) == 2)
-    assert ys == [0.0854, 0.0893, 0.188]
+    # the online optimum lies far above the curves (0.069-0.083) and the other references:
+    # named, not drawn
+    assert ys == [0.0854, 0.0893]
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert "straight line, exact (0.0854)" in labels
+    assert "online optimum of (9), exact (0.1880, above the axis)" in labels
+    assert fig.axes[0].get_ylim()[1] < 0.1
+
+
+def test_fig4_draws_a_reference_near_the_curves():
+    curves = pd.DataFrame({"alpha": 0.3, "seed": [0, 0, 1, 1], "episode": [1000, 2000] * 2,
+                           "avg_secrecy_rate": [0.07, 0.071, 0.069, 0.072]})
+    fig = fig4_secrecy_rate(curves, references={"online_optimum": 0.075})
+    ys = [round(line.get_ydata()[0], 4) for line in fig.axes[0].get_lines()
+          if len(set(line.get_ydata())) == 1 and len(line.get_ydata()) == 2]
+    assert ys == [0.075]
