@@ -34,8 +34,10 @@ def sample_efficiency(curve: pd.DataFrame, refs: dict, labels: dict | None = Non
         if "exact_landing_probability" in g:
             land = g.groupby("episodes")["exact_landing_probability"].mean().reindex(xs)
             bad = (land < LANDS).to_numpy()
-            if bad.any():  # a rate earned without landing violates (9b)
-                ax.plot(xs[bad], mean[bad], ls="none", marker="x", ms=8, color="k", zorder=5)
+            if bad.any():  # a rate earned without landing violates (9b): a cross in the
+                # learner's colour, so that crosses on overlapping points stay attributable
+                ax.plot(xs[bad], mean[bad], ls="none", marker="X", ms=9, color=color,
+                        markeredgecolor="k", markeredgewidth=0.6, zorder=5)
                 flagged = True
     styles = {"clairvoyant_optimum": ("clairvoyant bound (knows the eave path; sampled)", ":"),
               "online_optimum": ("online optimum of (9), exact", "--"),
@@ -43,8 +45,9 @@ def sample_efficiency(curve: pd.DataFrame, refs: dict, labels: dict | None = Non
     for key, (text, ls) in styles.items():
         ax.axhline(refs[key], color="k", ls=ls, lw=1.0, label=text)
     if flagged:
-        ax.plot([], [], ls="none", marker="x", ms=8, color="k",
-                label=f"mean P(9b) < {LANDS:g}: violates (9b)")
+        ax.plot([], [], ls="none", marker="X", ms=9, color="w", markeredgecolor="k",
+                markeredgewidth=0.6, label=f"cross (in the learner's colour): mean P(9b) < "
+                f"{LANDS:g}, violates (9b)")
     ax.set_xscale("log")
     ax.set_xlabel("training episodes (each budget its own run; ξ per Eq. (19) over the budget)")
     ax.set_ylabel("exact E[Eq. (8)] of the greedy policy [bit/s/Hz]")

@@ -37,7 +37,7 @@ def sweep_rate_vs_time(table: pd.DataFrame, factor: str = "flight_time"):
     t = table[table["factor"] == factor]
     if t.empty:
         return None
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.6, 4.4), layout="constrained")
     flagged = False
     for i, policy in enumerate(dict.fromkeys(t["policy"])):
         st = _stats(t[t["policy"] == policy], "avg_secrecy_rate")
@@ -59,9 +59,9 @@ def sweep_rate_vs_time(table: pd.DataFrame, factor: str = "flight_time"):
     ax.set_xlabel(t["factor_label"].iloc[0])
     ax.set_ylabel("average secrecy rate, Eq. (8) [bit/s/Hz]")
     ax.set_title("Exact E[Eq. (8)] (clairvoyant: sampled mean); learners: mean over seeds, "
-                 "band the range", fontsize=9)
+                 "band the range (min-max) over seeds", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return fig
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numpy as np
 import pandas as pd
 
 from dataclasses import replace
@@ -93,8 +94,10 @@ def geometry(ctx: Context) -> dict:
     exp = optimum.expected_secrecy(t)
     best = optimum.hover_point(t)
     bx, by = t.uav.xy(best)
+    # points whose expected R_sec equals the best up to rounding (the stationary law is symmetric)
+    tied = np.flatnonzero(np.abs(exp - exp[best]) <= 1e-9 * exp[best])
     return {"above_gu": float(exp[t.uav.index(0.0, 0.0)]), "best": float(exp[best]),
-            "best_xy": (float(bx), float(by))}
+            "best_xy": (float(bx), float(by)), "n_tied": int(len(tied))}
 
 
 #: what the report reads of each experiment's data (see :func:`prepare`)

@@ -46,7 +46,7 @@ def _explain_c1(ctx, claim) -> str:
            "stationary distribution the expected R_sec directly above the GU is "
            f"{g['above_gu']:.3f} bit/s/Hz, {compare_word(g['above_gu'], g['best'])} the "
            f"{g['best']:.3f} at the best grid point ({g['best_xy'][0]:g}, {g['best_xy'][1]:g}) "
-           "m.")
+           "m" + (f" (one of {g['n_tied']} points that tie)" if g["n_tied"] > 1 else "") + ".")
     t = inputs.comparison(ctx).set_index("policy")
     if {"q_time_aware", "q_paper_alpha0.3"} <= set(t.index):
         p = t["exact_landing_probability"]
