@@ -200,3 +200,10 @@ def test_c6_wrong_model_sentence_counts_only_wrong_models():
                                             ("drift", "b", "beats")]])
     assert claims_text.c6_wrong_model_sentence(v).endswith(
         "2 models), a model-free learner beats it in 2 of 4 (model, learner) cases")
+
+
+def test_calibration_scope_names_the_claims_with_calibration_readings():
+    from replication.report.sections.claims import calibration_scope
+    text = calibration_scope()
+    assert text.startswith("Readings at other calibration points exist for C1, C7 only")
+    assert "so C2, C3, C4, C5, C6 are robust or not" in text

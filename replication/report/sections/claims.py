@@ -24,12 +24,23 @@ def readings_text(ctx: Context, c) -> str:
             f"({figure_link(ctx, c.id)}: {readings.STATISTIC[c.id]})")
 
 
+def calibration_scope() -> str:
+    """Which claims have readings at other calibration points (D39, D48), from their dimensions."""
+    with_cal = [c for c, dims in readings.DIMENSIONS.items() if "calibration" in dims]
+    without = [c for c in readings.DIMENSIONS if c not in with_cal]
+    return (f"Readings at other calibration points exist for {', '.join(with_cal)} only: the "
+            "calibration runs hold one α and store no learning curve or Q-table, so "
+            f"{', '.join(without)} are robust or not over their thresholds, windows and "
+            "scoring choices only, never across calibration points.")
+
+
 def section(ctx: Context) -> str:
     lines = ["## Claims, with evidence", "",
              "Every claim of the paper (its figures: C1-C4; its abstract, motivation and "
              "conclusion: C5-C7, D40), decided by the primary reading (the D21/D22 rule) and "
              "under every reading declared in D39; the (9b) finding is kept apart from the "
-             "verdict on what the paper says. Provenance of each rule: D41.", "",
+             "verdict on what the paper says. Provenance of each rule: D41. "
+             + calibration_scope(), "",
              "| claim | where | the paper says | primary verdict | over the readings | "
              "rule that decided it | evidence | (9b) finding |",
              "|---|---|---|---|---|---|---|---|"]
