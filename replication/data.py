@@ -27,6 +27,9 @@ function                                        returns
 ``run_info(path)``                              metadata dict (config, versions, counts, result)
 ==============================================  ==============================================
 
+A run with two eavesdroppers (``scenario.eave_count`` = 2, D35) also has the step arrays
+``eave2_x``, ``eave2_y`` (:data:`EAVE2_ARRAYS`; ``eave_x``, ``eave_y`` are eave 1's).
+
 Every function raises :class:`DatasetError` (one line naming the file) for a missing, empty,
 truncated, corrupt or foreign file. Training episodes and evaluations a file stores only as
 summaries are replayed exactly from its config and seed.
@@ -35,13 +38,14 @@ summaries are replayed exactly from its config and seed.
 from __future__ import annotations
 
 from replication.errors import DatasetError
-from replication.io.dataset.format import EVALUATION_COLUMNS, STEP_ARRAYS, SUMMARY_COLUMNS
+from replication.io.dataset.format import (EAVE2_ARRAYS, EVALUATION_COLUMNS, STEP_ARRAYS,
+                                           SUMMARY_COLUMNS)
 from replication.io.dataset.read import (evaluation_episodes, load_config, load_episodes,
                                          load_evaluation_steps, load_evaluation_steps_many,
                                          load_evaluations, load_flights, load_qtable, load_steps,
                                          run_info, steps_frame)
 
-__all__ = ["DatasetError", "EVALUATION_COLUMNS", "STEP_ARRAYS", "SUMMARY_COLUMNS",
+__all__ = ["DatasetError", "EAVE2_ARRAYS", "EVALUATION_COLUMNS", "STEP_ARRAYS", "SUMMARY_COLUMNS",
            "evaluation_episodes", "load_config", "load_episodes", "load_evaluation_steps",
            "load_evaluation_steps_many", "load_evaluations", "load_flights", "load_qtable",
            "load_steps", "run_info", "steps_frame"]

@@ -155,6 +155,7 @@ def _reference_run(cfg, snapshot_at=()):
     import numpy as np
 
     from replication.learning.train import train
+    from replication.model import mobility
     from replication.model.mdp import build_tables
 
     tables = build_tables(cfg)
@@ -173,8 +174,11 @@ def _reference_run(cfg, snapshot_at=()):
     result = train(cfg, on_chunk=on_chunk, on_eval=lambda e, ro: evals.__setitem__(e, ro))
     ref = {k: np.concatenate(v) for k, v in parts.items()}
     ux, uy = tables.uav.xy(ref["uav"])
-    ex, ey = tables.eave.xy(ref["eave"])
+    eaves = mobility.split(tables, ref["eave"])  # (e,) or, for two eaves, (e1, e2)
+    ex, ey = tables.eave.xy(eaves[0])
     ref.update(uav_x=ux, uav_y=uy, eave_x=ex, eave_y=ey)
+    if len(eaves) == 2:
+        ref["eave2_x"], ref["eave2_y"] = tables.eave.xy(eaves[1])
     return {"steps": ref, "summary": result.summary, "evals": evals, "q": result.q,
             "snapshots": snaps, "tables": tables}
 
@@ -182,7 +186,8 @@ def _reference_run(cfg, snapshot_at=()):
 @pytest.fixture(scope="session")
 def reference_run():
     """``reference_run(cfg, snapshot_at=())``: train ``cfg`` in memory and keep everything the
-    kernel produced: per-episode arrays (positions in metres), evaluations {episode: Rollouts},
+    kernel produced: per-episode arrays (positions in metres; with two eaves ``eave_x/y`` are
+    eave 1's and ``eave2_x/y`` eave 2's), evaluations {episode: Rollouts},
     the final Q and Q copies after the episodes in ``snapshot_at``."""
     return _reference_run
 

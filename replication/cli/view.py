@@ -4,7 +4,9 @@ Without ``--episodes`` / ``--episode`` it opens the run's default recording ``<r
 (rebuilt when missing or older than the .mcap); with them it builds a recording of exactly those
 training episodes (and of the evaluations made after them), any episode of the run: what the
 dataset stores only as summaries is replayed exactly (:mod:`replication.io.dataset.replay`, with a
-progress line on stderr when it takes more than a moment) and marked as replayed.
+progress line on stderr when it takes more than a moment) and marked as replayed. A run with two
+eavesdroppers (D35, dataset format version 3) shows both: the second eave in its own colour and
+entities (:mod:`replication.io.rerun.scene`).
 """
 
 from __future__ import annotations

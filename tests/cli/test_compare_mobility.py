@@ -2,12 +2,9 @@
 
 import json
 
-import pytest
-
 from replication.cli import main
 from replication.config import RunConfig
 from replication.data import load_config
-from replication.errors import ConfigError
 from replication.io.dataset.write import record_run
 
 SMALL = """
@@ -73,6 +70,7 @@ def test_dataset_stores_a_non_default_model_only(tmp_path):
     stored = load_config(tmp_path / "lazy.mcap")
     assert stored == lazy and stored.scenario.eave_stay_p == 0.3
     assert load_config(tmp_path / "run.mcap") == small
-    with pytest.raises(ConfigError, match="scenario.eave_count"):
-        record_run(small.replace(scenario={"eave_count": 2}, experiment={"run": "two"}),
-                   tmp_path, log_steps="none")
+    two = small.replace(scenario={"eave_count": 2}, experiment={"run": "two"})
+    record_run(two, tmp_path, log_steps="none")
+    stored = load_config(tmp_path / "two.mcap")
+    assert stored == two and stored.scenario.eave_count == 2

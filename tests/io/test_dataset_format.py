@@ -46,7 +46,8 @@ def _encode(fields, key2_double=True, framed=False):
         np.asarray(fields["avg"], f64).view(np.uint64), np.asarray(fields["landed"], bool),
         np.asarray(fields["slot"], np.int64), np.asarray(fields["steps"], np.int64),
         np.asarray(fields["with_steps"], bool), fields["uav"], fields["eave"], lut_x, lut_y,
-        lut_y, lut_x, fields["action"], fields["reward"].view(np.uint8),
+        lut_y, lut_x, np.zeros(0, np.int32), np.zeros(0, np.int32), fields["action"],
+        fields["reward"].view(np.uint8),
         fields["secrecy"].view(np.uint8), 3 if framed else 0, np.arange(n, dtype=np.int64) + 7,
         np.arange(n, dtype=np.int64) * 10**9, buf, off)
     return buf, off, lut_x, lut_y
@@ -163,7 +164,7 @@ def test_decoder_reads_protobuf_output_packed_and_unpacked():
         has = np.zeros(n, bool)
         oi = np.zeros((5, n, N), np.int32)
         of = np.zeros((2, n, N), np.float32)
-        code, _ = codec.decode_rollouts(data, starts, lengths, np.arange(n), N, True, ints,
+        code, _ = codec.decode_rollouts(data, starts, lengths, np.arange(n), N, 1, True, ints,
                                        bits, has, oi, of.view(np.uint8))
         assert code == 0
         assert has.all()
@@ -175,8 +176,8 @@ def test_decoder_reads_protobuf_output_packed_and_unpacked():
         np.testing.assert_array_equal(oi[4], f["action"])
         np.testing.assert_array_equal(of[0].view(np.uint32), f["reward"].view(np.uint32))
         # a truncated message is reported, not read past its end
-        code, i = codec.decode_rollouts(data, starts, lengths - 3, np.arange(n), N, True, ints,
-                                       bits, has, oi, of.view(np.uint8))
+        code, i = codec.decode_rollouts(data, starts, lengths - 3, np.arange(n), N, 1, True,
+                                       ints, bits, has, oi, of.view(np.uint8))
         assert code < 0 and i == 0
 
 
@@ -214,7 +215,7 @@ def test_decoders_refuse_lengths_beyond_the_buffer(fresh_python):
             n = 40
             out_int = np.zeros((5, 1, n), np.int32); out_f = np.zeros((2, 1, 4 * n), np.uint8)
             c, _ = codec.decode_rollouts(buf, np.array([0]), np.array([len(msg)]), np.array([0]),
-                                         n, want, np.zeros((1, 8), np.int64),
+                                         n, 1, want, np.zeros((1, 8), np.int64),
                                          np.zeros((1, 8), np.uint64), np.zeros(1, np.bool_),
                                          out_int, out_f)
             assert c < 0 or name.startswith("uav") and not want, (name, want, c)

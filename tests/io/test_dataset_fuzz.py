@@ -123,8 +123,8 @@ for line in sys.stdin:
             if k > 0:
                 ints = np.zeros((k, 8), np.int64); bits = np.zeros((k, 8), np.uint64)
                 oi = np.zeros((5, k, n_slots), np.int32); of = np.zeros((2, k, 4 * n_slots), np.uint8)
-                code, _ = codec.decode_rollouts(buf, st[:k], ln[:k], np.arange(k), n_slots, True,
-                                                ints, bits, np.zeros(k, np.bool_), oi, of)
+                code, _ = codec.decode_rollouts(buf, st[:k], ln[:k], np.arange(k), n_slots, 1,
+                                                True, ints, bits, np.zeros(k, np.bool_), oi, of)
             out = {"outcome": "decoded"}
     except Exception as exc:
         out = {"outcome": "other", "error": traceback.format_exc()[-800:]}

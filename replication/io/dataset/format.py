@@ -17,6 +17,10 @@ FORMAT = "replication-run"
 #: ``eval_steps`` = none stores evaluations without step arrays and no Q snapshots (both only
 #: speed up a replay). Readers refuse version 1.
 FORMAT_VERSION = "2"
+#: Version 3: version 2 plus a second eavesdropper (``scenario.eave_count`` = 2, D35): the step
+#: messages are ``EpisodeTwoEaves`` / ``EvaluationTwoEaves`` (fields 15, 16: eave 2's x, y).
+#: Written only for two eaves; a one-eave dataset is version 2, byte for byte as before.
+FORMAT_VERSION_TWO_EAVES = "3"
 PROFILE = "replication"
 LIBRARY = f"replication-{__version__}"
 
@@ -44,6 +48,24 @@ EVALUATION_COLUMNS = ("train_episode", "path", "episode_return", "avg_secrecy_ra
                       "landing_slot", "steps")
 #: Per-slot arrays of an Episode / Evaluation message (in field order, see :mod:`.schema`).
 STEP_ARRAYS = ("uav_x", "uav_y", "eave_x", "eave_y", "action", "reward", "secrecy_rate")
+#: The second eave's per-slot arrays (two-eave datasets only; ``eave_x`` / ``eave_y`` are eave 1).
+EAVE2_ARRAYS = ("eave2_x", "eave2_y")
+
+
+def format_version(eave_count: int) -> str:
+    """The dataset format version a run with ``eave_count`` eaves is written in."""
+    return FORMAT_VERSION if eave_count == 1 else FORMAT_VERSION_TWO_EAVES
+
+
+def int_arrays(eave_count: int) -> tuple[str, ...]:
+    """The integer step arrays of a run, in the decoder's row order (positions, action, then
+    eave 2's positions)."""
+    return STEP_ARRAYS[:5] + (EAVE2_ARRAYS if eave_count == 2 else ())
+
+
+def step_arrays(eave_count: int) -> tuple[str, ...]:
+    """Every per-slot array a run's flights hold: :data:`STEP_ARRAYS` (+ :data:`EAVE2_ARRAYS`)."""
+    return STEP_ARRAYS + (EAVE2_ARRAYS if eave_count == 2 else ())
 
 
 def snapshot_name(episode: int) -> str:

@@ -25,21 +25,21 @@ import zstandard
 from replication import __version__
 from replication.config import RunConfig
 from replication.errors import ConfigError
-from replication.io.dataset.format import (COMPRESS_Q_BYTES, FORMAT, FORMAT_VERSION,
-                                           QTABLE_FINAL, QTABLE_PREFIX)
+from replication.io.dataset.format import (COMPRESS_Q_BYTES, FORMAT, QTABLE_FINAL,
+                                           QTABLE_PREFIX, format_version)
 from replication.io.dataset.runfile import RunFile, open_run
 from replication.io.mcap.reader import short_repr, why
 from replication.validation import FLOAT_MAX, Finite, Meta, convert
 from replication.model.mdp import N_ACTIONS, Tables, eave_grid, uav_grid
+from replication.model.mobility import split
 
 
 def metre_tables(cfg: RunConfig, tables: Tables) -> tuple[np.ndarray, ...]:
-    """int32 x/y [m] of every UAV and eave grid index; positions are stored as whole metres.
-    A dataset stores one eave per slot: two eaves (D35) are refused (ConfigError)."""
-    if cfg.scenario.eave_count != 1:
-        raise ConfigError("scenario.eave_count: a dataset stores one eave's position per slot; "
-                          "two eaves (D35) are studied by exact scores (replication compare "
-                          "--eave-model), not recorded")
+    """int32 x/y [m] by grid index, as the encoder (:mod:`.codec`) takes them: (UAV x, UAV y,
+    eave x, eave y, eave 2 x, eave 2 y); positions are stored as whole metres. The eave tables
+    are indexed by the tables' eave index: with two eaves (D35) the joint index e1 E + e2
+    (:func:`replication.model.mobility.split`), eave x/y then being eave 1's; with one eave the
+    eave 2 tables are empty."""
     out = []
     for name, grid in (("grid_spacing_m", tables.uav), ("eave_spacing_m", tables.eave)):
         xy = grid.xy(np.arange(grid.size))
@@ -49,7 +49,11 @@ def metre_tables(cfg: RunConfig, tables: Tables) -> tuple[np.ndarray, ...]:
                 raise ConfigError(f"scenario.{name}: the MCAP dataset stores positions in whole "
                                   f"metres, but grid point {c[np.argmax(np.abs(c - r))]} m is not")
             out.append(r.astype(np.int32))
-    return tuple(out)
+    if cfg.scenario.eave_count == 1:
+        return (*out, np.zeros(0, np.int32), np.zeros(0, np.int32))
+    e1, e2 = split(tables, np.arange(tables.n_eave))
+    ex, ey = out[2], out[3]
+    return (out[0], out[1], ex[e1], ey[e1], ex[e2], ey[e2])
 
 
 def git_commit() -> str:
@@ -80,7 +84,7 @@ def run_metadata(cfg: RunConfig, log_steps: str, segment: int, snapshot: int,
     are the writer's checkpoint and Q-snapshot cadences."""
     return {
         "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+        "format_version": format_version(cfg.scenario.eave_count),
         "config": cfg.to_json(),
         "seed": str(cfg.experiment.seed),
         "experiment": cfg.experiment.name,
@@ -134,9 +138,11 @@ def qtable_names(run: RunFile) -> dict[int | None, str]:
 
 
 def q_shape_of(cfg: RunConfig) -> tuple[int, int, int, int]:
-    """The Q-table shape of a config, without building the tables."""
-    t = cfg.scenario.n_slots - 1 if cfg.learning.time_aware else 1
-    return (t, uav_grid(cfg.scenario).size, eave_grid(cfg.scenario).size, N_ACTIONS)
+    """The Q-table shape of a config, without building the tables (the eave axis is the joint
+    index of ``eave_count`` eaves, D36)."""
+    s = cfg.scenario
+    t = s.n_slots - 1 if cfg.learning.time_aware else 1
+    return (t, uav_grid(s).size, eave_grid(s).size ** s.eave_count, N_ACTIONS)
 
 
 def load_qtable(path: str | Path, episode: int | None = None) -> np.ndarray:

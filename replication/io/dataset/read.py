@@ -19,7 +19,9 @@ this module                    ``load_steps``, ``load_evaluation_steps(_many)``,
 =============================  ====================================================
 
 Column dtypes: episode/landing_slot/steps int64, landed bool, the rest float64; positions and
-actions int32, reward and secrecy_rate float32 (as stored). ``path`` in the evaluation tables
+actions int32, reward and secrecy_rate float32 (as stored). A run with two eavesdroppers (D35,
+format version 3) has the step arrays ``eave2_x``, ``eave2_y`` too (``eave_x``, ``eave_y`` are
+eave 1's). ``path`` in the evaluation tables
 and arrays is the eave path's index (its stored field name).
 """
 
@@ -35,7 +37,7 @@ import pandas as pd
 from replication import __version__
 from replication.errors import DatasetError
 from replication.io.dataset import replay
-from replication.io.dataset.format import NS_PER_EPISODE, STEP_ARRAYS
+from replication.io.dataset.format import EAVE2_ARRAYS, NS_PER_EPISODE, STEP_ARRAYS
 from replication.io.dataset.metadata import (load_config, load_qtable, q_shape_of, qtable_names,
                                              run_info)
 from replication.io.dataset.read_episodes import load_episodes, read_episode_steps
@@ -189,13 +191,14 @@ class _Origin:
 def steps_frame(steps: dict) -> pd.DataFrame:
     """A tidy DataFrame of the per-slot arrays returned by :func:`load_steps` (or
     :func:`load_evaluation_steps`): one row per (episode, slot) — or (path, slot), ``path``
-    the eave path's index — with ``slot`` 1-based (D6) and the :data:`STEP_ARRAYS` columns."""
+    the eave path's index — with ``slot`` 1-based (D6) and the :data:`STEP_ARRAYS` columns
+    (and ``eave2_x``, ``eave2_y`` for a run with two eaves)."""
     key = "episode" if "episode" in steps else "path"
     ids = np.asarray(steps[key], np.int64)
     n = steps["uav_x"].shape[1] if ids.size else 0
     cols = {key: np.repeat(ids, n), "slot": np.tile(np.arange(1, n + 1, dtype=np.int64),
                                                      ids.size)}
-    for name in STEP_ARRAYS:
+    for name in STEP_ARRAYS + (EAVE2_ARRAYS if EAVE2_ARRAYS[0] in steps else ()):
         cols[name] = np.asarray(steps[name]).reshape(-1)
     if "train_episode" in steps:
         cols = {"train_episode": np.full(ids.size * n, int(steps["train_episode"])), **cols}

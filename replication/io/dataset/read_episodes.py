@@ -13,9 +13,10 @@ import numpy as np
 import pandas as pd
 
 from replication.io.dataset import schema
-from replication.io.dataset.format import (NS_PER_EPISODE, STEP_ARRAYS, SUMMARY_COLUMNS,
-                                           TOPIC_EPISODE, TOPIC_SUMMARY)
-from replication.io.dataset.runfile import (RunFile, alloc, episode_list, open_run, run_decoder)
+from replication.io.dataset.format import (NS_PER_EPISODE, SUMMARY_COLUMNS, TOPIC_EPISODE,
+                                           TOPIC_SUMMARY, int_arrays)
+from replication.io.dataset.runfile import (RunFile, alloc, check_eave_positions, episode_list,
+                                            open_run, run_decoder)
 from replication.io.mcap.reader import map_chunks, why
 
 #: Summary column -> (EpisodeSummaries field, dtype).
@@ -75,7 +76,8 @@ def _summary_blocks(run: RunFile) -> list:
 
 def read_episode_steps(run: RunFile, sel: np.ndarray) -> dict:
     """The stored step arrays of training episodes ``sel`` (distinct, each logged with its
-    arrays), rows in the order of ``sel``: ``episode`` (n,) and the :data:`STEP_ARRAYS` (n, N).
+    arrays), rows in the order of ``sel``: ``episode`` (n,) and the step arrays (n, N)
+    (:func:`.format.step_arrays`: with two eaves also ``eave2_x``, ``eave2_y``).
     Chunks are decompressed and decoded on a thread pool (both release the GIL)."""
     n, n_total = len(sel), run.episodes
     lookup = np.full(max(n_total, 1), -1, np.int64)
@@ -106,8 +108,9 @@ def read_episode_steps(run: RunFile, sel: np.ndarray) -> dict:
     if n and not np.array_equal(ints[:, 1], sel):
         raise run.error(f"{TOPIC_EPISODE} message log times disagree with their episode fields")
     out = {"episode": sel.copy()}
-    for j, name in enumerate(STEP_ARRAYS[:5]):
+    for j, name in enumerate(int_arrays(run.n_eaves)):
         out[name] = out_int[j]
     out["reward"] = out_flt[0]
     out["secrecy_rate"] = out_flt[1]
+    check_eave_positions(run, out, "episode", sel)
     return out

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from replication.io.dataset.format import (EVALUATION_COLUMNS, NS_PER_EPISODE, STEP_ARRAYS,
-                                           TOPIC_EVALUATION)
-from replication.io.dataset.runfile import RunFile, alloc, open_run, run_decoder, scalar_columns
+from replication.io.dataset.format import (EVALUATION_COLUMNS, NS_PER_EPISODE,
+                                           TOPIC_EVALUATION, int_arrays)
+from replication.io.dataset.runfile import (RunFile, alloc, check_eave_positions, open_run,
+                                            run_decoder, scalar_columns)
 
 _INT_COLUMNS = ("train_episode", "path", "landing_slot", "steps")
 
@@ -55,10 +56,11 @@ def evaluation_episodes(path: str | Path) -> np.ndarray:
 def read_evaluation_steps(path, eps: list[int], n_paths: int | None) -> dict[int, dict]:
     """The stored arrays of the evaluations after ``eps`` episodes (their first ``n_paths``
     eave paths, default all): ``{E: {"train_episode": E, "path": (P,) eave path indices,
-    STEP_ARRAYS: (P, N)}}``, rows by eave path."""
+    step arrays (P, N)}}`` (:func:`.format.step_arrays`), rows by eave path."""
     times = np.asarray(eps, np.int64) * NS_PER_EPISODE
     parts: dict[int, list] = {e: [] for e in eps}
     with open_run(path) as run:
+        int_names = int_arrays(run.n_eaves)
         for ci in (run.chunks(TOPIC_EVALUATION, times) if eps else []):
             _read_chunk(run, run.chunk_data(ci), times, n_paths, parts)
         for e in eps:
@@ -71,8 +73,10 @@ def read_evaluation_steps(path, eps: list[int], n_paths: int | None) -> dict[int
         oi = np.concatenate([p[1] for p in parts[e]], axis=1)[:, order]
         of = np.concatenate([p[2] for p in parts[e]], axis=1)[:, order]
         out[e] = {"train_episode": e, "path": eave_path[order],
-                  **{name: oi[j] for j, name in enumerate(STEP_ARRAYS[:5])},
+                  **{name: oi[j] for j, name in enumerate(int_names)},
                   "reward": of[0], "secrecy_rate": of[1]}
+        check_eave_positions(run, out[e], f"the evaluation after {e} episodes, eave path",
+                             out[e]["path"])
     return out
 
 

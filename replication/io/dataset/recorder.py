@@ -78,6 +78,7 @@ class Recorder:
         self.stream, self.part = stream, part
         self.writer = McapWriter(stream, chunk_size=CHUNK_BYTES, compression="zstd")
         self.n_slots = tables.n_slots
+        self.n_eaves = tables.eave_count
         self.total = cfg.learning.episodes
         self.every = cfg.experiment.eval_every
         self.segment = segment_episodes(cfg, tables)
@@ -97,18 +98,22 @@ class Recorder:
     def start(self) -> None:
         w = self.writer
         w.start(profile=PROFILE, library=LIBRARY)
-        fds = schema.file_descriptor_set_bytes()
+        # two eaves (format 3): the step messages of the second schema file, which one-eave
+        # runs never embed (their bytes stay those of format 2)
+        fds = schema.file_descriptor_set_bytes(self.n_eaves)
+        episode, evaluation = (schema.episode_schema(self.n_eaves),
+                               schema.evaluation_schema(self.n_eaves))
         ids = {name: w.register_schema(name=name, encoding="protobuf", data=fds)
-               for name in (schema.EPISODE, schema.EPISODE_SUMMARIES, schema.EVALUATION)}
+               for name in (episode, schema.EPISODE_SUMMARIES, evaluation)}
         meta = {"n_slots": str(self.n_slots)}
         self.channels = {
             TOPIC_EPISODE: w.register_channel(
-                TOPIC_EPISODE, "protobuf", ids[schema.EPISODE],
+                TOPIC_EPISODE, "protobuf", ids[episode],
                 {**meta, "log_steps": self.log_steps}),
             TOPIC_SUMMARY: w.register_channel(
                 TOPIC_SUMMARY, "protobuf", ids[schema.EPISODE_SUMMARIES], {}),
             TOPIC_EVALUATION: w.register_channel(
-                TOPIC_EVALUATION, "protobuf", ids[schema.EVALUATION],
+                TOPIC_EVALUATION, "protobuf", ids[evaluation],
                 {**meta, "eval_paths": str(self.cfg.experiment.eval_paths),
                  "eval_steps": self.eval_steps}),
         }
@@ -144,7 +149,7 @@ class Recorder:
         their outcomes and step arrays."""
         t0 = time.perf_counter()
         n = len(key1)
-        buf = np.empty(n * codec.max_message_bytes(self.n_slots), np.uint8)
+        buf = np.empty(n * codec.max_message_bytes(self.n_slots, self.n_eaves), np.uint8)
         offsets = np.zeros(n + 1, np.int64)
         f64 = np.float64
         k2 = np.ascontiguousarray(key2, dtype=f64 if key2_double else np.int64)

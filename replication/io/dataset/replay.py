@@ -34,7 +34,7 @@ from replication.errors import DatasetError
 from replication.learning.train import (EpisodeChunk, drive, evaluation_paths, initial_state,
                                         paper_learner, rollout)
 from replication.model.mdp import build_tables
-from replication.io.dataset.format import STEP_ARRAYS
+from replication.io.dataset.format import int_arrays
 from replication.io.dataset.metadata import metre_tables
 
 #: Episodes per kernel call during a replay (chunking does not change the episodes).
@@ -116,7 +116,8 @@ def replay(cfg: RunConfig, stored_summary: pd.DataFrame, *,
     stored = {k: stored_summary[k].to_numpy() for k in _CHECKED}
 
     out = {"episode": eps.copy(),
-           **{name: np.zeros((len(eps), n_slots), np.int32) for name in STEP_ARRAYS[:5]},
+           **{name: np.zeros((len(eps), n_slots), np.int32)
+              for name in int_arrays(tables.eave_count)},
            "reward": np.zeros((len(eps), n_slots), np.float32),
            "secrecy_rate": np.zeros((len(eps), n_slots), np.float32)}
     order = np.argsort(eps, kind="stable")
@@ -164,11 +165,14 @@ def _evaluate(cfg, tables, luts, e: int, q: np.ndarray, eval_paths: np.ndarray,
 
 
 def _fill(out: dict, rows, luts, uav, eave, action, reward, secrecy) -> None:
-    """Step arrays as stored: positions in whole metres (int32), action int32, float32 rates."""
-    ux, uy, ex, ey = luts
+    """Step arrays as stored: positions in whole metres (int32), action int32, float32 rates;
+    eave 2's positions too when its tables are not empty (two eaves, :func:`.metre_tables`)."""
+    ux, uy, ex, ey, e2x, e2y = luts
     values = {"uav_x": ux[uav], "uav_y": uy[uav], "eave_x": ex[eave], "eave_y": ey[eave],
               "action": action.astype(np.int32), "reward": reward.astype(np.float32),
               "secrecy_rate": secrecy.astype(np.float32)}
+    if len(e2x):
+        values.update(eave2_x=e2x[eave], eave2_y=e2y[eave])
     for name, v in values.items():
         if rows is None:
             out[name] = v

@@ -43,6 +43,24 @@ The equivalent ``.proto`` source (:func:`proto_source` prints it)::
     }
 
 ``Episode`` and ``Evaluation`` share field numbers 3..14, so one decoder serves both.
+
+A run with two eavesdroppers (D35, dataset format version 3) uses, on the same channels, two
+messages of a second file ``replication/run_two_eaves.proto`` (its schema data is the
+``FileDescriptorSet`` of both files; a one-eave run embeds the first file only, unchanged)::
+
+    // Episode (fields 1..14, eave_x / eave_y: eave 1) plus the second eave (channel /episode).
+    message EpisodeTwoEaves {
+      // fields 1..14 as in Episode
+      repeated sint32 eave2_x = 15;  // second eavesdropper's position [m]
+      repeated sint32 eave2_y = 16;
+    }
+
+    // Evaluation (fields 1..14) plus the second eave (channel /evaluation).
+    message EvaluationTwoEaves {
+      // fields 1..14 as in Evaluation
+      repeated sint32 eave2_x = 15;
+      repeated sint32 eave2_y = 16;
+    }
 """
 
 from __future__ import annotations
@@ -53,6 +71,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 PACKAGE = "replication"
 FILE_NAME = "replication/run.proto"
+FILE_NAME_TWO_EAVES = "replication/run_two_eaves.proto"
 
 _F = descriptor_pb2.FieldDescriptorProto
 _SCALAR = _F.LABEL_OPTIONAL
@@ -99,20 +118,51 @@ MESSAGES = {
     ),
 }
 
+#: The second eave's step arrays (two-eave messages only): (name, field number, type).
+EAVE2_FIELDS = (("eave2_x", 15, _F.TYPE_SINT32), ("eave2_y", 16, _F.TYPE_SINT32))
+_EAVE2 = tuple((n, k, t, _REPEATED) for n, k, t in EAVE2_FIELDS)
+#: The messages of the second file (two eaves): Episode's and Evaluation's fields plus eave 2's.
+MESSAGES_TWO_EAVES = {
+    "EpisodeTwoEaves": MESSAGES["Episode"] + _EAVE2,
+    "EvaluationTwoEaves": MESSAGES["Evaluation"] + _EAVE2,
+}
+
 EPISODE = f"{PACKAGE}.Episode"
 EVALUATION = f"{PACKAGE}.Evaluation"
 EPISODE_SUMMARIES = f"{PACKAGE}.EpisodeSummaries"
+EPISODE_TWO_EAVES = f"{PACKAGE}.EpisodeTwoEaves"
+EVALUATION_TWO_EAVES = f"{PACKAGE}.EvaluationTwoEaves"
+
+
+def episode_schema(eave_count: int) -> str:
+    """The message of the /episode channel of a run with ``eave_count`` eaves."""
+    return EPISODE if eave_count == 1 else EPISODE_TWO_EAVES
+
+
+def evaluation_schema(eave_count: int) -> str:
+    """The message of the /evaluation channel of a run with ``eave_count`` eaves."""
+    return EVALUATION if eave_count == 1 else EVALUATION_TWO_EAVES
+
+
+def _file(file_name: str, messages: dict) -> descriptor_pb2.FileDescriptorProto:
+    fd = descriptor_pb2.FileDescriptorProto(name=file_name, package=PACKAGE, syntax="proto3")
+    for msg_name, flds in messages.items():
+        m = fd.message_type.add(name=msg_name)
+        for name, number, typ, label in flds:
+            m.field.add(name=name, number=number, type=typ, label=label, json_name=_camel(name))
+    return fd
 
 
 @lru_cache(maxsize=None)
 def file_descriptor() -> descriptor_pb2.FileDescriptorProto:
     """The FileDescriptorProto holding all three messages (proto3: repeated scalars packed)."""
-    fd = descriptor_pb2.FileDescriptorProto(name=FILE_NAME, package=PACKAGE, syntax="proto3")
-    for msg_name, flds in MESSAGES.items():
-        m = fd.message_type.add(name=msg_name)
-        for name, number, typ, label in flds:
-            m.field.add(name=name, number=number, type=typ, label=label, json_name=_camel(name))
-    return fd
+    return _file(FILE_NAME, MESSAGES)
+
+
+@lru_cache(maxsize=None)
+def file_descriptor_two_eaves() -> descriptor_pb2.FileDescriptorProto:
+    """The FileDescriptorProto of the two-eave messages (:data:`MESSAGES_TWO_EAVES`)."""
+    return _file(FILE_NAME_TWO_EAVES, MESSAGES_TWO_EAVES)
 
 
 def _camel(name: str) -> str:
@@ -121,10 +171,13 @@ def _camel(name: str) -> str:
 
 
 @lru_cache(maxsize=None)
-def file_descriptor_set_bytes() -> bytes:
-    """The schema data of every channel: a serialized ``FileDescriptorSet`` (MCAP convention)."""
+def file_descriptor_set_bytes(eave_count: int = 1) -> bytes:
+    """The schema data of every channel: a serialized ``FileDescriptorSet`` (MCAP convention),
+    of the first file for one eave, of both files for two."""
     fds = descriptor_pb2.FileDescriptorSet()
     fds.file.append(file_descriptor())
+    if eave_count == 2:
+        fds.file.append(file_descriptor_two_eaves())
     return fds.SerializeToString(deterministic=True)
 
 
@@ -132,6 +185,7 @@ def file_descriptor_set_bytes() -> bytes:
 def _pool() -> descriptor_pool.DescriptorPool:
     pool = descriptor_pool.DescriptorPool()
     pool.Add(file_descriptor())
+    pool.Add(file_descriptor_two_eaves())
     return pool
 
 
@@ -144,10 +198,11 @@ _TYPE_NAMES = {_F.TYPE_UINT32: "uint32", _F.TYPE_SINT32: "sint32", _F.TYPE_DOUBL
                _F.TYPE_FLOAT: "float", _F.TYPE_BOOL: "bool"}
 
 
-def proto_source() -> str:
-    """The schema as ``.proto`` text (documentation; the files embed the descriptor)."""
+def proto_source(eave_count: int = 1) -> str:
+    """The schema as ``.proto`` text (documentation; the files embed the descriptor): the first
+    file, or the second (two-eave) one."""
     lines = ['syntax = "proto3";', f"package {PACKAGE};", ""]
-    for msg_name, flds in MESSAGES.items():
+    for msg_name, flds in (MESSAGES if eave_count == 1 else MESSAGES_TWO_EAVES).items():
         lines.append(f"message {msg_name} {{")
         for name, number, typ, label in flds:
             rep = "repeated " if label == _REPEATED else ""

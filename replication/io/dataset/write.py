@@ -26,8 +26,18 @@ channel                schema                       one message per
 =====================  ===========================  ==============================================
 
 This is format version 2 (``format_version``, :data:`.format.FORMAT_VERSION`; readers refuse
-other versions): an episode logged without step arrays has no ``/episode`` message (its summary
-is in ``/episode_summary``). Whatever a file leaves out is replayed exactly on demand
+other versions but 3): an episode logged without step arrays has no ``/episode`` message (its
+summary is in ``/episode_summary``).
+
+Two eavesdroppers (``scenario.eave_count`` = 2, D35) make it format version 3
+(:data:`.format.FORMAT_VERSION_TWO_EAVES`): the same channels, but ``/episode`` carries
+``replication.EpisodeTwoEaves`` and ``/evaluation`` ``replication.EvaluationTwoEaves``, the
+one-eave messages' fields 1..14 (``eave_x``, ``eave_y``: eave 1) plus ``eave2_x`` = 15,
+``eave2_y`` = 16 (:mod:`.schema`); every channel's schema data is then the descriptor set of
+both schema files. A one-eave run is written exactly as before (version 2, the first schema
+file only), so its bytes do not change. Readers check that the version, the stored config's
+``eave_count`` and each step channel's message agree, and refuse fields 15-16 in a one-eave
+file. Whatever a file leaves out is replayed exactly on demand
 (:mod:`.replay`): every episode and evaluation of every run is available.
 
 Metadata record ``run`` (:func:`.metadata.run_metadata`): ``format``, ``format_version``,
@@ -97,7 +107,7 @@ from replication.io.dataset.read_episodes import load_episodes
 from replication.io.dataset.recorder import Recorder, segment_episodes
 from replication.io.files import RunLock, check_writable
 from replication.io.rerun.recording import write_run_recording
-from replication.learning.train import final_metrics, q_shape, train
+from replication.learning.train import evaluation_paths, final_metrics, q_shape, train
 from replication.model.mdp import build_tables
 
 
@@ -177,6 +187,8 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     parse_eval_steps(eval_steps)
     tables = build_tables(cfg)
     metre_tables(cfg, tables)
+    if cfg.experiment.eval_every:  # a pursuing eave has no fixed paths: refused before writing
+        evaluation_paths(cfg, tables)
     out_dir = Path(out_dir)
     final = mcap_path(cfg, out_dir)
     part = partial_dir(cfg, out_dir)

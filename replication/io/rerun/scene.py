@@ -39,6 +39,11 @@ secrecy_rate}``
 {uav,eave,path}`` (one entity per kind)    LineStrips2D    global_step
 ========================================== =============== ===================== ==========
 
+A run with two eavesdroppers (D35) adds ``.../eave2`` next to every ``.../eave`` (the second
+eave, magenta; the first stays red), its paths in the same ``path`` entities (after the first
+eave's), and the labelled starts ``world/{eave_start,eave2_start}`` ("eave 1", "eave 2", also
+under ``top/ground/world``); a one-eave run's recording has none of them.
+
 3D flight entities are cleared (recursive ``Clear``) at global_step (E+1)·N and, on the episode
 timeline, where the next shown flight of the same kind starts, so scrubbing shows one flight;
 the last training flight and the last evaluation are never cleared. On the ``step`` timeline
@@ -80,6 +85,7 @@ EVAL_SCALARS = ("return", "avg_secrecy_rate", "landing_rate")  #: entities under
 
 UAV_COLOR = (31, 119, 180)
 EAVE_COLOR = (214, 39, 40)
+EAVE2_COLOR = (230, 0, 230)  #: the second eave (two eaves, D35): magenta
 GU_COLOR = (44, 160, 44)
 LANDING_COLOR = (148, 103, 189)
 START_COLOR = (127, 127, 127)
@@ -204,6 +210,12 @@ def log_scene(rec, cfg: RunConfig) -> None:
                                         labels="landing"), static=True, recording=rec)
     rr.log("world/eave_area", rr.Points3D(z(eave_area, 0.0), colors=(240, 150, 150), radii=0.5),
            static=True, recording=rec)
+    eave_starts = [] if s.eave_count == 1 else [
+        ("eave_start", s.eave_start_m, EAVE_COLOR, "eave 1"),
+        ("eave2_start", s.eave2_start_m, EAVE2_COLOR, "eave 2")]
+    for name, at, color, label in eave_starts:
+        rr.log(f"world/{name}", rr.Points3D(z(at, 0.0), colors=color, radii=1.2, labels=label),
+               static=True, recording=rec)
 
     # Top-down copies. 2D views draw y downwards: flip it once on TOP (hover shows true metres).
     rr.log(TOP, rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]]), static=True,
@@ -224,6 +236,9 @@ def log_scene(rec, cfg: RunConfig) -> None:
            static=True, recording=rec)
     rr.log(f"{TOP}/world/eave_area", rr.Points2D(eave_area, colors=(240, 150, 150), radii=0.5,
                                                  draw_order=2.0), static=True, recording=rec)
+    for name, at, color, label in eave_starts:
+        rr.log(f"{TOP}/world/{name}", rr.Points2D([at], colors=color, radii=1.2, labels=label,
+                                                  draw_order=40.0), static=True, recording=rec)
     _log_series_styles(rec)
 
 

@@ -14,7 +14,9 @@ Wire format used (https://protobuf.dev/programming-guides/encoding/):
 
 Fields 1..7 are scalars (``Episode``: episode, ξ; ``Evaluation``: train_episode, eave path;
 both: return, Eq. (8) average secrecy rate, landed, landing slot, decisions), 8..14 the step
-arrays (8..12 sint32, 13..14 float), so one decoder serves both messages.
+arrays (8..12 sint32, 13..14 float), so one decoder serves both messages; the two-eave messages
+(``EpisodeTwoEaves``, ``EvaluationTwoEaves``, D35) add the second eave's x, y as sint32 fields
+15..16, and the same decoder serves them (told the run's eave count).
 
 * :mod:`.encode`: :func:`encode_rollouts` (a batch of messages into one buffer, optionally as
   MCAP Message records), :func:`max_message_bytes`;
@@ -31,11 +33,11 @@ if sys.byteorder != "little":  # float arrays are copied as raw machine bytes
     raise ImportError("replication.io.dataset.codec assumes a little-endian machine")
 
 from replication.io.dataset.codec.decode import (  # noqa: E402
-    ERR_LENGTH, ERR_OUTPUT, ERR_TRUNCATED, ERR_VARINT, ERR_WIRE_TYPE, ERROR_TEXT, N_SCALARS,
-    N_STEP_ARRAYS, decode_rollouts)
+    ERR_LENGTH, ERR_OUTPUT, ERR_SECOND_EAVE, ERR_TRUNCATED, ERR_VARINT, ERR_WIRE_TYPE,
+    ERROR_TEXT, N_SCALARS, N_STEP_ARRAYS, decode_rollouts)
 from replication.io.dataset.codec.encode import (  # noqa: E402
     MESSAGE_HEADER_BYTES, encode_rollouts, max_message_bytes)
 
-__all__ = ["ERR_LENGTH", "ERR_OUTPUT", "ERR_TRUNCATED", "ERR_VARINT", "ERR_WIRE_TYPE",
-           "ERROR_TEXT", "MESSAGE_HEADER_BYTES", "N_SCALARS", "N_STEP_ARRAYS",
+__all__ = ["ERR_LENGTH", "ERR_OUTPUT", "ERR_SECOND_EAVE", "ERR_TRUNCATED", "ERR_VARINT",
+           "ERR_WIRE_TYPE", "ERROR_TEXT", "MESSAGE_HEADER_BYTES", "N_SCALARS", "N_STEP_ARRAYS",
            "decode_rollouts", "encode_rollouts", "max_message_bytes"]

@@ -17,6 +17,11 @@ N_STEP_ARRAYS = 7  #: step arrays, field numbers 8..14; 8..12 sint32, 13..14 flo
 FIRST_ARRAY_FIELD = 8
 FIRST_FLOAT_FIELD = 13
 END_ARRAY_FIELD = FIRST_ARRAY_FIELD + N_STEP_ARRAYS
+#: Two eaves (D35): eave 2's x, y are sint32 fields 15, 16, decoded into out_int rows 5, 6.
+FIRST_EAVE2_FIELD = 15
+END_EAVE2_FIELD = 17
+N_EAVE2_ARRAYS = 2
+EAVE2_ROW_SHIFT = FIRST_EAVE2_FIELD - 5  #: field - shift = the out_int row
 
 # decoder error codes
 ERR_TRUNCATED = -1
@@ -24,6 +29,7 @@ ERR_WIRE_TYPE = -2
 ERR_LENGTH = -3
 ERR_VARINT = -4
 ERR_OUTPUT = -5
+ERR_SECOND_EAVE = -6
 
 ERROR_TEXT = {
     ERR_TRUNCATED: "message truncated",
@@ -31,6 +37,7 @@ ERROR_TEXT = {
     ERR_LENGTH: "step array length differs from the scenario's slot count",
     ERR_VARINT: "malformed varint",
     ERR_OUTPUT: "output arrays too small for the rows requested",
+    ERR_SECOND_EAVE: "a second eave's positions (fields 15-16) in a one-eave dataset",
 }
 
 
@@ -99,8 +106,8 @@ def _scalar(data, pos, end, wt, field, r, ints, bits):
 
 
 @numba.njit(cache=True, inline="always")
-def _sint32_array(data, pos, end, wt, j, r, n_slots, counts, out):
-    """Values of step array j (a sint32 field, packed or not) appended to out[j, r]."""
+def _sint32_array(data, pos, end, wt, j, row, r, n_slots, counts, out):
+    """Values of step array j (a sint32 field, packed or not) appended to out[row, r]."""
     if wt == WT_LEN:
         size, pos = _get_length(data, pos, end)
         if pos < 0:
@@ -112,13 +119,13 @@ def _sint32_array(data, pos, end, wt, j, r, n_slots, counts, out):
                 return ERR_LENGTH
             b = np.int64(data[pos])
             if b < 0x80:  # one-byte zigzag value
-                out[j, r, c] = (b >> 1) ^ -(b & 1)
+                out[row, r, c] = (b >> 1) ^ -(b & 1)
                 pos += 1
             else:
                 z, pos = _get_varint(data, pos, stop)
                 if pos < 0:
                     return pos
-                out[j, r, c] = _unzigzag(z)
+                out[row, r, c] = _unzigzag(z)
             c += 1
         counts[j] = c
         return pos
@@ -128,7 +135,7 @@ def _sint32_array(data, pos, end, wt, j, r, n_slots, counts, out):
             return pos
         if counts[j] >= n_slots:
             return ERR_LENGTH
-        out[j, r, counts[j]] = _unzigzag(z)
+        out[row, r, counts[j]] = _unzigzag(z)
         counts[j] += 1
         return pos
     return ERR_WIRE_TYPE
@@ -180,22 +187,26 @@ def _skip(data, pos, end, wt):
 
 # --------------------------------------------------------------------------- messages
 @numba.njit(cache=True, nogil=True)
-def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits, has_steps,
-                    out_int, out_float):
+def decode_rollouts(data, starts, lengths, rows, n_slots, n_eaves, want_steps, ints, bits,
+                    has_steps, out_int, out_float):
     """Decode Episode/Evaluation messages ``data[starts[i]:starts[i]+lengths[i]]`` into row
-    ``rows[i]`` of the outputs (rows < 0 are skipped).
+    ``rows[i]`` of the outputs (rows < 0 are skipped), of a run with ``n_eaves`` eaves.
 
     ints[r, k] / bits[r, k]: scalar field k (1..7) as a varint / fixed64 bit pattern;
-    out_int[j, r, :] the sint32 array of field 8 + j (j < 5); out_float[j, r, :] the raw bytes
-    (float32 arrays viewed as uint8, 4 N per row) of field 13 + j (j < 2); has_steps[r] whether
-    the step arrays were present (each array must then hold exactly n_slots values). With
-    ``want_steps`` false the arrays are skipped (outputs may then be size 0 in every axis).
+    out_int[j, r, :] the sint32 array of field 8 + j (j < 5), and with two eaves of field
+    10 + j (j = 5, 6: eave 2's x, y); out_float[j, r, :] the raw bytes (float32 arrays viewed as
+    uint8, 4 N per row) of field 13 + j (j < 2); has_steps[r] whether the step arrays were
+    present (each array must then hold exactly n_slots values). With ``want_steps`` false the
+    arrays are skipped (outputs may then be size 0 in every axis). A one-eave run's message
+    holding field 15 or 16 is refused (:data:`ERR_SECOND_EAVE`), with or without ``want_steps``.
     Returns (0, 0), or (error code, message index) on failure.
     """
-    counts = np.zeros(N_STEP_ARRAYS, np.int64)  # values read so far of each step array
+    counts = np.zeros(N_STEP_ARRAYS + N_EAVE2_ARRAYS, np.int64)  # values read of each array
+    n_arrays = N_STEP_ARRAYS + (N_EAVE2_ARRAYS if n_eaves == 2 else 0)
+    n_int = 5 + (N_EAVE2_ARRAYS if n_eaves == 2 else 0)
     n_data = data.shape[0]
     n_rows = ints.shape[0]
-    if want_steps and (out_int.shape[0] < 5 or out_int.shape[1] < n_rows
+    if want_steps and (out_int.shape[0] < n_int or out_int.shape[1] < n_rows
                        or out_int.shape[2] < n_slots or out_float.shape[0] < 2
                        or out_float.shape[1] < n_rows or out_float.shape[2] < 4 * n_slots):
         return ERR_OUTPUT, 0
@@ -218,21 +229,27 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
             field = np.int64(tag >> np.uint64(3))
             wt = np.int64(tag & np.uint64(7))
             j = field - FIRST_ARRAY_FIELD
+            eave2 = FIRST_EAVE2_FIELD <= field < END_EAVE2_FIELD
+            if eave2 and n_eaves != 2:
+                return ERR_SECOND_EAVE, i
             if 1 <= field <= LAST_SCALAR_FIELD:
                 pos = _scalar(data, pos, end, wt, field, r, ints, bits)
             elif want_steps and FIRST_ARRAY_FIELD <= field < FIRST_FLOAT_FIELD:
-                pos = _sint32_array(data, pos, end, wt, j, r, n_slots, counts, out_int)
+                pos = _sint32_array(data, pos, end, wt, j, j, r, n_slots, counts, out_int)
             elif want_steps and FIRST_FLOAT_FIELD <= field < END_ARRAY_FIELD:
                 pos = _float_array(data, pos, end, wt, j, r, n_slots, counts, out_float)
+            elif want_steps and eave2:
+                pos = _sint32_array(data, pos, end, wt, j, field - EAVE2_ROW_SHIFT, r, n_slots,
+                                    counts, out_int)
             else:
-                if FIRST_ARRAY_FIELD <= field < END_ARRAY_FIELD:
+                if FIRST_ARRAY_FIELD <= field < END_ARRAY_FIELD or eave2:
                     seen_arrays = True
                 pos = _skip(data, pos, end, wt)
             if pos < 0:
                 return pos, i
         if not want_steps:
             has_steps[r] = seen_arrays
-        elif not _step_arrays_complete(counts, n_slots):
+        elif not _step_arrays_complete(counts, n_arrays, n_slots):
             return ERR_LENGTH, i
         else:
             has_steps[r] = counts.sum() != 0
@@ -240,11 +257,11 @@ def decode_rollouts(data, starts, lengths, rows, n_slots, want_steps, ints, bits
 
 
 @numba.njit(cache=True, inline="always")
-def _step_arrays_complete(counts, n_slots):
-    """No step array at all, or every one with exactly n_slots values."""
+def _step_arrays_complete(counts, n_arrays, n_slots):
+    """No step array at all, or every one of the first n_arrays with exactly n_slots values."""
     if counts.sum() == 0:
         return True
-    for j in range(N_STEP_ARRAYS):
+    for j in range(n_arrays):
         if counts[j] != n_slots:
             return False
     return True

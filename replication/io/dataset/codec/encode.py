@@ -90,15 +90,17 @@ def _put_packed_float(buf, pos, field, bytes_row, n):
 @numba.njit(cache=True, nogil=True)
 def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, landed,
                     landing_slot, steps, with_steps, uav, eave, uav_xm, uav_ym, eave_xm,
-                    eave_ym, action, reward_bytes, secrecy_bytes, channel_id, sequence,
-                    log_time, buf, offsets):
+                    eave_ym, eave2_xm, eave2_ym, action, reward_bytes, secrecy_bytes,
+                    channel_id, sequence, log_time, buf, offsets):
     """Encode n ``Episode`` (``key2_double``: field 2 is ξ as double bits) or ``Evaluation``
     (field 2 is the eave path index, a varint) messages into ``buf``; ``offsets[i]:offsets[i+1]``
     is message i. Returns the number of bytes written.
 
     uav/eave are (n, N) grid point indices, converted to metres by the ``*_xm``/``*_ym``
-    lookup tables; action is (n, N) int; reward/secrecy are the float32 arrays viewed as
-    (n, 4 N) uint8 (little-endian machine).
+    lookup tables; with non-empty ``eave2_xm``/``eave2_ym`` (two eaves: ``eave`` is the joint
+    index, D35) the second eave's position is written too, as fields 15 and 16 of
+    ``EpisodeTwoEaves`` / ``EvaluationTwoEaves``; action is (n, N) int; reward/secrecy are the
+    float32 arrays viewed as (n, 4 N) uint8 (little-endian machine).
     Step arrays are written only where ``with_steps[i]``.
 
     With ``channel_id > 0`` each message is framed as a complete MCAP Message record (opcode
@@ -109,6 +111,7 @@ def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, 
     n = key1.shape[0]
     n_slots = uav.shape[1]
     empty = np.zeros(0, np.int32)
+    two_eaves = eave2_xm.shape[0] > 0
     pos = 0
     framed = channel_id > 0
     for i in range(n):
@@ -148,6 +151,9 @@ def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, 
             pos = _put_packed_sint32(buf, pos, 12, action[i], empty, n_slots)
             pos = _put_packed_float(buf, pos, 13, reward_bytes[i], n_slots)
             pos = _put_packed_float(buf, pos, 14, secrecy_bytes[i], n_slots)
+            if two_eaves:
+                pos = _put_packed_sint32(buf, pos, 15, eave[i], eave2_xm, n_slots)
+                pos = _put_packed_sint32(buf, pos, 16, eave[i], eave2_ym, n_slots)
         if framed:
             _put_message_header(buf, offsets[i], pos - offsets[i] - 9, channel_id, sequence[i],
                                 log_time[i])
@@ -171,8 +177,10 @@ def _put_message_header(buf, pos, length, channel_id, sequence, log_time):
     _put_uint(buf, pos + 23, np.int64(log_time), 8)
 
 
-def max_message_bytes(n_slots: int) -> int:
-    """Upper bound of one encoded Episode/Evaluation message, with its MCAP record header."""
+def max_message_bytes(n_slots: int, eave_count: int = 1) -> int:
+    """Upper bound of one encoded Episode/Evaluation message (of ``eave_count`` eaves), with its
+    MCAP record header."""
     scalars = 7 * (1 + 10)
-    arrays = 5 * (1 + 5 + 5 * n_slots) + 2 * (1 + 5 + 4 * n_slots)
+    n_int = 5 if eave_count == 1 else 7
+    arrays = n_int * (1 + 5 + 5 * n_slots) + 2 * (1 + 5 + 4 * n_slots)
     return MESSAGE_HEADER_BYTES + scalars + arrays
