@@ -163,7 +163,7 @@ def test_altered_evaluation_is_refused(tmp_path, monkeypatch, cfg):
 
 
 def test_unknown_format_version_is_refused(tmp_path, monkeypatch, small_config):
-    monkeypatch.setattr(metadata, "FORMAT_VERSION", "99")
+    monkeypatch.setattr(metadata, "format_version", lambda eave_count: "99")
     p = record_run(small_config(50), tmp_path, rrd=False)["path"]
     with pytest.raises(DatasetError, match="dataset format version '99'"):
         data.load_episodes(p)

@@ -23,8 +23,8 @@ TWO = {"eave_count": 2, "eave2_start_m": [5.0, 5.0]}
 #: sha256 of the one-eave schema data and of a small one-eave run's records (messages in file
 #: order with their channel, log time and sequence; attachments), from the code before two-eave
 #: datasets existed.
-GOLDEN_SCHEMA = "TBD"
-GOLDEN_RECORDS = "TBD"
+GOLDEN_SCHEMA = "94294f4bb07ba5b9f1cc9f3c58d0b46ec18a58a1ce10a362bfc68a3ec7578ed4"
+GOLDEN_RECORDS = "e690beefd40f461cd2c6e3c65d5f93b3a34ec270f7f3b8d8a72218b43f8d2ced"
 
 
 # ----------------------------------------------------------------------------- one eave
