@@ -56,10 +56,11 @@ def memory_limit() -> int:
         return 8 << 30
 
 
-def _message_bytes(n_slots: int) -> int:
+def _message_bytes(n_slots: int, eaves: int = 1) -> int:
     """Upper bound of one encoded Episode/Evaluation record (see
-    :mod:`replication.io.dataset.codec`)."""
-    return 23 + 7 * 11 + 5 * (6 + 5 * n_slots) + 2 * (6 + 4 * n_slots)
+    :mod:`replication.io.dataset.codec`); a second eave adds two packed position arrays."""
+    return (23 + 7 * 11 + 5 * (6 + 5 * n_slots) + 2 * (6 + 4 * n_slots)
+            + (eaves - 1) * 2 * (6 + 5 * n_slots))
 
 
 def memory_estimate(cfg: Any, optimum: bool = False,
@@ -79,7 +80,9 @@ def memory_estimate(cfg: Any, optimum: bool = False,
         return max(pairs, key=lambda fp: fp[1])[0]
 
     q_field = largest((f_u, u), (f_e, m), ("learning.time_aware" if l.time_aware else f_u, t))
-    per_slot = 4 + 4 + 1 + 4 + 4  # uav, eave int32; action int8; reward, secrecy float32
+    eaves = getattr(s, "eave_count", 1)
+    # uav, eave int32 (a second eave's x and y int32 more); action int8; reward, secrecy float32
+    per_slot = 4 + 4 + 1 + 4 + 4 + (eaves - 1) * 8
     evals = max(1, round(10_000 / e.eval_every)) if e.eval_every else 0
     out = [
         (q_field, f"Q-table ({t}, {u}, {m}, 5) float64, with its checkpoint and attachment "
@@ -88,9 +91,10 @@ def memory_estimate(cfg: Any, optimum: bool = False,
          6 * u * m * 8),
         ("learning.episodes", f"per-episode summaries of {ep} episodes", 3 * ep * 41),
         (f_n, f"chunk buffers ({CHUNK_EPISODES}, {n})",
-         CHUNK_EPISODES * (n * per_slot + _message_bytes(n))),
+         CHUNK_EPISODES * (n * per_slot + _message_bytes(n, eaves))),
         ("experiment.eval_paths", f"evaluation buffers ({p}, {n}) x {max(evals, 1)} held",
-         (p * n * (per_slot + 4 + 16) + evals * p * _message_bytes(n)) if e.eval_every else 0),
+         (p * n * (per_slot + 4 + 16) + evals * p * _message_bytes(n, eaves))
+         if e.eval_every else 0),
     ]
     if optimum:
         pp = paths or 1
@@ -126,6 +130,9 @@ BYTES_PER_EPISODE = 32
 BYTES_PER_LOGGED_SLOT = 8
 BYTES_PER_EVAL_SLOT = 6
 BYTES_FIXED = 1 << 20
+#: a second eave (format version 3): two packed positions per logged or stored slot, at most
+#: 5 bytes each before compression (an upper bound, not measured)
+BYTES_PER_SLOT_EAVE2 = 10
 #: A run may use at most this share of the free disk (the rest is the margin: the Rerun
 #: recording, the partial folder's checkpoints, other writers).
 DISK_SHARE = 0.8
@@ -147,8 +154,9 @@ def dataset_bytes(cfg: Any, log_every: int, eval_steps: bool) -> int:
     every = cfg.experiment.eval_every
     evals = (e // every if every else 0) + 1
     eval_slots = evals * cfg.experiment.eval_paths * n if eval_steps else 0
-    return (BYTES_FIXED + e * BYTES_PER_EPISODE + logged * n * BYTES_PER_LOGGED_SLOT
-            + eval_slots * BYTES_PER_EVAL_SLOT)
+    extra = BYTES_PER_SLOT_EAVE2 * (getattr(cfg.scenario, "eave_count", 1) - 1)
+    return (BYTES_FIXED + e * BYTES_PER_EPISODE + logged * n * (BYTES_PER_LOGGED_SLOT + extra)
+            + eval_slots * (BYTES_PER_EVAL_SLOT + extra))
 
 
 def check_disk(estimate: int, free: int, where: str) -> None:

@@ -9,6 +9,7 @@ import pytest
 
 from replication.config import RunConfig, validate
 from replication.errors import ConfigError
+from replication import limits
 
 
 @pytest.mark.parametrize("changes, where", [
@@ -75,3 +76,15 @@ def test_train_refuses_too_many_episodes_before_writing(tmp_path, run_cli):
     res = run_cli(["train", "--episodes", str(10**20), "--out", tmp_path])
     assert res.code == 2 and "learning.episodes" in res.error
     assert not any(tmp_path.iterdir())
+
+
+def test_a_second_eave_adds_its_positions_to_the_disk_and_memory_estimates():
+    one = RunConfig().replace(learning={"episodes": 1000}, experiment={"eval_every": 100})
+    two = one.replace(scenario={"eave_count": 2})
+    n = one.scenario.n_slots
+    logged = 1000 * n  # every episode's slots logged (K = 1)
+    stored = (1000 // 100 + 1) * one.experiment.eval_paths * n
+    assert (limits.dataset_bytes(two, 1, True) - limits.dataset_bytes(one, 1, True)
+            == limits.BYTES_PER_SLOT_EAVE2 * (logged + stored))
+    assert sum(b for *_, b in limits.memory_estimate(two)) > sum(
+        b for *_, b in limits.memory_estimate(one))
