@@ -29,7 +29,7 @@ test: $(STAMP)
 
 test-fast: $(STAMP)
 	$(BIN)/lint-imports
-	$(BIN)/python -m pytest -q -m "not slow and not subprocess and not cluster"
+	$(BIN)/python -m pytest -q -m "not slow and not subprocess and not cluster" --hypothesis-profile=fast
 
 # QUICK=1: a small run into data/quick and paper/quick; SCHEDULER=tcp://HOST:PORT: on a Dask cluster
 FIGURES_FOLDERS = $(if $(QUICK),--quick --data data/quick --out paper/quick,--data data --out paper --readme README.md)

@@ -18,9 +18,10 @@ Fixtures (request them by name; nothing here is imported by the test modules):
 * ``quick_run``: ``replication figures --quick`` once per session.
 
 Markers (registered in pyproject.toml; ``make test-fast`` deselects all three, ``make test``
-runs everything): ``slow`` (long in-process runs: the QUICK pipeline, paper-scale training),
-``subprocess`` (starts a fresh interpreter: a CLI process, a crash-isolated reader, the web
-viewer, a process pool), ``cluster`` (starts a Dask LocalCluster). A test that uses ``quick_run`` is marked
+runs everything): ``slow`` (long in-process runs: the QUICK pipeline, paper-scale training,
+seconds-long cases whose code a faster case also runs), ``subprocess`` (starts a fresh
+interpreter: a CLI process, a crash-isolated reader, the web viewer, a local process pool),
+``cluster`` (starts a Dask LocalCluster). A test that uses ``quick_run`` is marked
 ``slow``, one that uses ``fresh_python`` ``subprocess``, and one that uses a fixture named
 ``cluster`` ``cluster``, by :func:`pytest_collection_modifyitems`; other tests carry their
 markers explicitly.
@@ -38,6 +39,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+#: ``make test-fast`` passes ``--hypothesis-profile=fast``: the property-test modules then run a
+#: tenth of the examples they name (their ``FAST`` flag; ``make test`` runs the full counts)
+settings.register_profile("fast", max_examples=10)
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,10 @@ from hypothesis import strategies as st
 from replication.config import RunConfig
 from replication.errors import ConfigError
 
-EXAMPLES = 150
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+EXAMPLES = 15 if FAST else 150
 
 _floats = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),

@@ -127,6 +127,7 @@ def test_flag_overrides_config_then_validates(tmp_path, capsys):
     assert not out_dir.exists()
 
 
+@pytest.mark.subprocess  # a CLI process
 def test_subprocess_exit_status_and_one_stderr_line(tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[learning]\ngamma = 1.5\n")

@@ -14,6 +14,10 @@ from hypothesis import strategies as st
 
 gymnasium = pytest.importorskip("gymnasium")
 
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+
 from replication.config import RunConfig  # noqa: E402
 from replication.envs.secure_uav import SecureUAVEnv  # noqa: E402
 from replication.errors import ConfigError  # noqa: E402
@@ -47,7 +51,7 @@ _flag = st.one_of(st.none(), st.booleans(), st.text(max_size=3), st.integers(-1,
                   st.floats(0, 1))
 
 
-@settings(max_examples=150, deadline=None, database=None,
+@settings(max_examples=15 if FAST else 150, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(config=configs(), time_in_obs=_flag, action_mask=_flag,
        render_mode=st.one_of(st.none(), st.sampled_from(["ansi", "human", ""])))
@@ -67,7 +71,7 @@ def test_random_kwargs_build_or_refuse_in_one_line(config, time_in_obs, action_m
     assert env.observation_space.contains(obs)
 
 
-@settings(max_examples=150, deadline=None, database=None,
+@settings(max_examples=15 if FAST else 150, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(path=st.one_of(
     st.lists(st.integers(-2, 10), min_size=0, max_size=14),

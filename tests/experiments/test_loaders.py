@@ -203,6 +203,10 @@ import tomllib  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+
 
 def _paths(d, prefix=()):
     for k, v in d.items():
@@ -216,7 +220,7 @@ _junk = st.one_of(st.none(), st.booleans(), st.integers(-2, 10**6), st.floats(),
                                                                            st.integers(), max_size=2))
 
 
-@settings(max_examples=120, deadline=None, database=None,
+@settings(max_examples=12 if FAST else 120, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_fuzz_mutated_documents_clean_error_or_valid(data):

@@ -16,7 +16,10 @@ from replication.errors import ConfigError
 from replication.experiments import sweep
 from replication.experiments.common import read_toml
 
-EXAMPLES = 60
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+EXAMPLES = 6 if FAST else 60
 
 _scalar = st.one_of(
     st.none(), st.booleans(), st.integers(-10**20, 10**20), st.integers(10**300, 10**301),

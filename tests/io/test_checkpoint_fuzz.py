@@ -23,7 +23,10 @@ from replication.io.dataset.recorder import Recorder, segment_episodes
 from replication.learning.train import q_shape
 from replication.model.mdp import build_tables
 
-EXAMPLES = 60
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+EXAMPLES = 6 if FAST else 60
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,11 @@ from hypothesis import strategies as st
 from replication.errors import ConfigError
 from replication.io.dataset import write as dataset
 
-EXAMPLES = {"runs": 6, "files": 120, "decoder": 150}
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+EXAMPLES = ({"runs": 2, "files": 12, "decoder": 15} if FAST else
+            {"runs": 6, "files": 120, "decoder": 150})
 
 
 def bounded(n):

@@ -153,10 +153,12 @@ def write_ours(ops, chunk_size, resume: bool) -> tuple[bytes, int]:
     return bio.getvalue(), restores
 
 
-# 1 MiB chunks (the default) with attachments of up to 3 MiB take seconds per seed: `slow`
+# 1 MiB chunks (the default) with attachments of up to 3 MiB take seconds per seed: `slow`;
+# `make test-fast` writes every other chunk size for one seed
 @pytest.mark.parametrize("chunk_size", [pytest.param(1 << 20, marks=pytest.mark.slow), 4096, 100,
                                         1])
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow),
+                                  pytest.param(2, marks=pytest.mark.slow)])
 def test_random_calls_byte_identical(seed, chunk_size):
     ops = random_ops(seed * 7 + chunk_size, chunk_size)
     ref = write_reference(ops, chunk_size)

@@ -132,6 +132,10 @@ def test_a_q_table_holding_nan_or_inf_is_not_scored():
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+
 _values = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.integers(-10**30, 10**30),
                     st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=3),
                     st.sampled_from([0.0, 1.0, 0.5, 1e308, -1e308, 1e-300, 2.0]),
@@ -141,7 +145,7 @@ _names = st.one_of(st.sampled_from([f.name for f in dataclasses.fields(Variant)]
                    st.text(max_size=4))
 
 
-@settings(max_examples=200, deadline=None, database=None,
+@settings(max_examples=20 if FAST else 200, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.dictionaries(_names, _values, max_size=4), st.booleans())
 def test_fuzz_learner_tables_clean_error_or_valid(table, with_config):

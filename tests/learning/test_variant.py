@@ -158,6 +158,7 @@ def test_mask_keeps_every_greedy_flight_feasible(small_config):
     assert landed == pytest.approx(1.0, abs=1e-12)
 
 
+@pytest.mark.slow  # a convergence run
 def test_time_aware_learner_converges_to_dp_on_a_tiny_grid(small_config):
     """Slot index in the state, γ = 1, the objective reward and the mask: the exact value of the
     greedy policy approaches the online optimum (backward induction) with more episodes."""
@@ -183,6 +184,7 @@ def test_variant_options_are_checked():
     assert Variant.from_dict({"mask": True, "gamma": 0.85}) == Variant(mask=True, gamma=0.85)
 
 
+@pytest.mark.slow  # 200,000 episodes at Sec. IV scale
 def test_solver_closes_the_gap_at_paper_scale_for_one_seed():
     """The learner of the report at Sec. IV (one seed; the report has ten)."""
     cfg = RunConfig()

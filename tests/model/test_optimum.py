@@ -108,8 +108,9 @@ def expectimax(t, s, u, e, absorbing):
     return r + best
 
 
-@pytest.mark.parametrize("absorbing", [True, False])
-@pytest.mark.parametrize("seed", [None, 3])
+@pytest.mark.parametrize("seed, absorbing", [  # a game tree takes seconds: one case is fast
+    (None, True), pytest.param(None, False, marks=pytest.mark.slow),
+    pytest.param(3, True, marks=pytest.mark.slow), pytest.param(3, False, marks=pytest.mark.slow)])
 def test_online_optimum_matches_game_tree_and_enumerated_eave_paths(seed, absorbing):
     t = tiny_tables(seed)  # N = 5
     plan = B.online_optimum(t, absorbing)
@@ -323,6 +324,7 @@ def test_compare_with_given_q_tables_skips_training():
 
 
 # ----------------------------------------------------------------------------- CLI
+@pytest.mark.slow  # the online optimum and a learner at Sec. IV scale, through the CLI
 def test_cli_compare_json(capsys):
     assert main(["compare", "--paths", "30", "--learners", "q_learning", "--episodes", "100",
                  "--json", "--no-progress"]) == 0

@@ -25,6 +25,10 @@ from replication.pipeline import ablation as pipeline_ablation
 from replication.pipeline.sweep import run_sweep, sweep_task
 from replication.pipeline.tasks import Task, read_cached, run, task_key
 
+#: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
+#: examples
+FAST = settings.get_current_profile_name() == "fast"
+
 SPEC = f"""
 description = "cache values"
 seeds = [0]
@@ -204,7 +208,7 @@ def _learner_task(out):
     return Task(sweep_task, learner, cache=out / "cache")
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=6 if FAST else 60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=JSON)
 def test_any_json_as_an_entry_is_refused_without_a_crash(computed, doc):
     _, out, _, _ = computed
@@ -219,7 +223,7 @@ def test_any_json_as_an_entry_is_refused_without_a_crash(computed, doc):
         entry.write_text(saved)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=15 if FAST else 150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(result=RESULTS)
 def test_any_json_as_a_result_is_valid_or_refused(computed, result):
     _, out, _, _ = computed

@@ -93,6 +93,7 @@ def test_notebooks_are_thin_and_never_train():
             f"{name} is committed with outputs"
 
 
+@pytest.mark.subprocess  # two CLI processes
 def test_figures_cli_rejects_bad_input(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")

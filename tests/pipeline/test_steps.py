@@ -10,6 +10,7 @@ from replication.experiments.attribution import ALL
 from replication.pipeline import ablation, attribution, tasks
 
 
+@pytest.mark.slow  # the QUICK ablation step
 def test_quick_ablation_end_to_end(tmp_path):
     graph = ablation.tasks(tmp_path, quick=True)
     first = tasks.run(graph, jobs=1, progress=False)

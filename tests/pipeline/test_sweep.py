@@ -239,6 +239,7 @@ def test_empty_factors_and_unparsable_spec(tmp_path, capfd):
         assert err.count("\n") == 1 and message in err, err
 
 
+@pytest.mark.subprocess  # --jobs 2: a local pool
 def test_cli_json_is_strict_and_a_rerun_is_cached(tmp_path, capfd, reference):
     spec, out = _write(tmp_path, TINY), tmp_path / "out"
     args = ["sweep", str(spec), "--out", str(out), "--json", "--no-progress", "--jobs", "2"]

@@ -123,6 +123,7 @@ def test_local_pool_and_dask_agree_bit_for_bit(reference, cluster):
     assert isinstance(dask.results[0]["q"], np.ndarray) and dask.results[0]["q"].dtype == float
 
 
+@pytest.mark.subprocess  # a local pool of 2 (spawned interpreters)
 def test_duplicate_specs_run_once(tmp_path, reference):
     tasks = specs(2, log=str(tmp_path)) * 2
     out = run_tasks(sim, tasks, jobs=2, progress=False)
@@ -156,6 +157,7 @@ def test_killed_dask_worker_mid_sweep(tmp_path, reference, cluster):
     assert calls(log, seed) >= 2  # the killed task was run again
 
 
+@pytest.mark.subprocess  # a local pool of 2
 def test_killed_local_worker_is_retried_and_a_poison_task_fails(tmp_path, reference):
     tasks = specs(6)
     tasks[1] = {**tasks[1], "die_once": str(tmp_path / "died")}
@@ -213,6 +215,7 @@ def test_cache_resumes_and_is_shared_by_executors(tmp_path, reference, cluster):
     assert fingerprint(resumed.results) == fingerprint(again.results) == fingerprint(reference)
 
 
+@pytest.mark.subprocess  # a local pool of 2
 def test_corrupt_cache_entries_are_recomputed_never_executed(tmp_path, reference, capfd):
     cache, log, marker = tmp_path / "cache", tmp_path / "log", tmp_path / "unpickled"
     log.mkdir()
@@ -301,6 +304,7 @@ def write(spec: dict, folder: str) -> dict:
     return {"bytes": len(spec["text"])}
 
 
+@pytest.mark.subprocess  # a local pool of 2
 def test_dependencies_get_their_inputs_and_key_their_cache(tmp_path):
     a, b = Task(add, {"x": 1}, cache=tmp_path), Task(add, {"x": 2}, cache=tmp_path)
     c = Task(add, {"x": 10}, after=(a, b), cache=tmp_path)
@@ -365,6 +369,7 @@ def test_an_existing_output_without_entry_is_adopted_only_if_it_checks_out(tmp_p
     assert run(graph, jobs=1, progress=False).cached == 2
 
 
+@pytest.mark.subprocess  # a local pool of 2
 def test_driver_tasks_failures_and_skipped_dependents(tmp_path):
     seen = []
     ok = Task(add, {"x": 1})
