@@ -4,6 +4,9 @@ Environment (set before collection, so that imports and subprocesses see it too)
 
 * HOME and the XDG folders point at a temporary folder for the whole session: the ``rerun``
   CLI's analytics files and any other per-user state stay out of the real home directory.
+* numba keeps its on-disk cache of compiled kernels where it is outside the tests: the
+  package's ``__pycache__`` folders, or ``NUMBA_CACHE_DIR`` if set, or (read-only checkout) the
+  user's cache folder, not the temporary HOME, so that a second run does not compile again.
 * ``REPLICATION_GIT_COMMIT`` is pinned, so datasets written a few seconds apart compare equal
   even if someone commits in between (the git commit is part of every dataset's metadata).
 
@@ -102,6 +105,14 @@ def pytest_collection_modifyitems(config, items):
                 item.add_marker(marker)
 
 
+def _user_numba_cache() -> str:
+    """The folder numba caches compiled kernels in when the package's ``__pycache__`` folders
+    are read-only (its user-wide cache): kept for the session, which otherwise would point numba
+    at the temporary HOME and compile every kernel anew in every run."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "numba")
+
+
 def pytest_configure(config):
     home = Path(tempfile.mkdtemp(prefix="replication-test-home-"))
     _HOME.append(home)
@@ -114,6 +125,8 @@ def pytest_configure(config):
         "MPLCONFIGDIR": str(home / ".config" / "matplotlib"),
         "REPLICATION_GIT_COMMIT": "0000000000000000000000000000000000000000-tests",
     }
+    if "NUMBA_CACHE_DIR" not in os.environ and not os.access(REPO / "replication", os.W_OK):
+        values["NUMBA_CACHE_DIR"] = _user_numba_cache()
     for k, v in values.items():
         _SAVED[k] = os.environ.get(k)
         if v.startswith(str(home)):
