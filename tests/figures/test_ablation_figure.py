@@ -24,6 +24,6 @@ def test_curve_is_the_mean_over_seeds_with_references_and_crosses():
     assert lines["online optimum of (9), exact"].get_ydata()[0] == 0.45
     assert lines["straight line, exact"].get_ydata()[0] == 0.05
     crosses = [ln for ln in fig.axes[0].get_lines()
-               if ln.get_marker() == "x" and len(ln.get_xdata())]
+               if ln.get_marker() in ("x", "X") and len(ln.get_xdata())]
     assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [1000]  # mean P(9b) 0.55
     plt.close(fig)

@@ -37,7 +37,7 @@ def test_rate_vs_time_plots_the_mean_over_seeds_and_marks_missed_landings(table)
     np.testing.assert_allclose(solver, [0.23, 0.16])  # (0.2 + 0.26) / 2, (0.12 + 0.2) / 2
     np.testing.assert_allclose(lines["online optimum"].get_ydata(), [0.3, 0.3])
     crosses = [ln for ln in fig.axes[0].get_lines()
-               if ln.get_marker() == "x" and len(ln.get_xdata())]
+               if ln.get_marker() in ("x", "X") and len(ln.get_xdata())]
     assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [200.0]
     assert sweep_rate_vs_time(table, factor="no such factor") is None
 
