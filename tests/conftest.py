@@ -38,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,17 +54,10 @@ REPO = Path(__file__).resolve().parents[1]
 _SAVED: dict[str, str | None] = {}
 _HOME: list[Path] = []
 
-#: A small scenario (5 x 5 UAV points, 3 x 3 eave points, 40 slots) for fast end-to-end runs.
-#: Tests use the ``small_scenario`` fixture; the constant stays importable only until
-#: ``tests/analysis/test_sweep.py`` (``from conftest import SMALL_SCENARIO``) uses the fixture.
-SMALL_SCENARIO = {
-    "plane_size_m": 20.0,
-    "uav_start_m": [-10.0, -10.0],
-    "landing_m": [10.0, 5.0],
-    "eave_points": 3,
-    "eave_start_m": [-5.0, -5.0],
-    "flight_time_s": 40.0,
-}
+#: The small scenario of ``tests/small_scenario.toml`` (5 x 5 UAV points, 3 x 3 eave points, 40
+#: slots) for fast end-to-end runs; tests read it through the ``small_scenario`` fixture, or,
+#: where they build TOML at import time, from that file (never by importing conftest).
+SMALL_SCENARIO = tomllib.loads((Path(__file__).parent / "small_scenario.toml").read_text())
 
 @pytest.fixture(scope="session")
 def small_sweep_spec() -> str:

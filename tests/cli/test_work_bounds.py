@@ -6,12 +6,17 @@ before any task starts; ``--allow-large`` overrides both."""
 from __future__ import annotations
 
 import shutil
+import tomllib
+from pathlib import Path
 
 import pytest
 
-from conftest import SMALL_SCENARIO
 from replication.limits import MAX_SLOT_STEPS, MAX_TASKS
 from replication.documents import MAX_DOCUMENT_BYTES
+
+#: the small scenario's [scenario] fields (tests/small_scenario.toml; the fixture small_scenario
+#: holds the same, but these specs are built at import time)
+SMALL_SCENARIO = tomllib.loads((Path(__file__).parents[1] / "small_scenario.toml").read_text())
 
 
 def test_a_training_run_larger_than_the_disk_is_refused(run_cli, tmp_path):

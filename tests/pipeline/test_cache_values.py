@@ -10,13 +10,14 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import tomllib
+from pathlib import Path
 
 import pandas as pd
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import SMALL_SCENARIO
 from replication.analysis import sweep
 from replication.cli import main
 from replication.experiments.sweep import parse_spec
@@ -24,6 +25,10 @@ from replication.learning.variant import Variant
 from replication.pipeline import ablation as pipeline_ablation
 from replication.pipeline.sweep import run_sweep, sweep_task
 from replication.pipeline.tasks import Task, read_cached, run, task_key
+
+#: the small scenario's [scenario] fields (tests/small_scenario.toml; the fixture small_scenario
+#: holds the same, but these specs are built at import time)
+SMALL_SCENARIO = tomllib.loads((Path(__file__).parents[1] / "small_scenario.toml").read_text())
 
 #: ``make test-fast`` loads the Hypothesis profile ``fast`` (tests/conftest.py): a tenth of the
 #: examples

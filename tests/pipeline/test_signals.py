@@ -13,11 +13,16 @@ import subprocess
 import sys
 import threading
 import time
+import tomllib
 import uuid
+from pathlib import Path
 
 import pytest
 
-from conftest import SMALL_SCENARIO
+#: the small scenario's [scenario] fields (tests/small_scenario.toml; the fixture small_scenario
+#: holds the same, but these specs are built at import time)
+SMALL_SCENARIO = tomllib.loads((Path(__file__).parents[1] / "small_scenario.toml").read_text())
+
 
 pytestmark = pytest.mark.subprocess
 

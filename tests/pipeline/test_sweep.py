@@ -11,6 +11,7 @@ import os
 import signal
 import tempfile
 import time
+import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -18,13 +19,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import SMALL_SCENARIO
 from replication.cli import main
 from replication.analysis import sweep
 from replication.errors import ConfigError
 from replication.experiments.sweep import SweepSpec, load_spec, parse_spec
 from replication.pipeline.sweep import run_sweep, sweep_task
 from replication.pipeline.tasks import task, task_key
+
+#: the small scenario's [scenario] fields (tests/small_scenario.toml; the fixture small_scenario
+#: holds the same, but these specs are built at import time)
+SMALL_SCENARIO = tomllib.loads((Path(__file__).parents[1] / "small_scenario.toml").read_text())
 
 DEADLINE = 120.0  # s; a bound on waiting for a state, never a duration anything depends on
 
