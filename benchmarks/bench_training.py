@@ -157,7 +157,8 @@ def main(argv=None) -> None:
           f"state, deadline penalty) in {n_s:.3f} s (best of {args.repeat}: "
           f"{', '.join(f'{r[0]:.3f}' for r in no_shield_runs)} s): "
           f"{no_shield_sps / 1e6:.2f} M slots/s wall ({n_dec / args.episodes:.1f} "
-          f"decisions/episode), {k_slots / n_cpu / 1e6:.2f} M per CPU second; "
+          f"decisions/episode, {n_dec / n_s / 1e6:.2f} M decision steps/s), "
+          f"{k_slots / n_cpu / 1e6:.2f} M per CPU second; "
           f"{no_shield_sps / solver_sps:.2f}x SOLVER, {no_shield_sps / kernel_sps:.2f}x the "
           f"paper's kernel (same run); target >= {KERNEL_TARGET / 1e6:.0f} M slots/s: "
           f"{'met' if no_shield_sps >= KERNEL_TARGET else 'MISSED'}")

@@ -6,6 +6,8 @@ its time-free state does not hold; :mod:`replication.model.feasibility`).
 * :mod:`.kernel`: the one kernel factory: Algorithm 1 with every design choice of the ablation
   compiled in per structure (training episodes, optionally recording every slot; greedy
   rollouts);
+* :mod:`.qrow`: the per-step helpers the kernels inline (the statistics of a Q row, the k-th of
+  a set of actions, the update of Eq. (15));
 * :mod:`.twin`: the same kernels run by CPython (equivalence tests, speed baseline);
 * :mod:`.variant`: :class:`.variant.Variant` (every choice a field) and its presets
   :data:`.variant.PAPER` (the paper's learner), :data:`.variant.SOLVER` (the learner that

@@ -49,11 +49,13 @@ follows the greedy row of the slack bucket too, and ignores the deadline (it sco
 not learn).
 
 Point indices are unsigned inside the kernels (``np.uint32`` of the int32 tables): numba then
-indexes without the negative-index correction, which sat on every step's critical path. numba
-caches each kernel on disk and checks only this file's timestamp; the kernels also inline
-helpers of :mod:`replication.model` (the reward, the feasibility bits), so the digest of those
-modules' source is part of every kernel's name (:func:`_tag`): editing them compiles anew
-instead of running a stale cached kernel.
+indexes without the negative-index correction, which sat on every step's critical path. The
+eave's move digits are unsigned too (``np.uint64``): ``%`` and ``//`` then need no sign
+correction. numba caches each kernel on disk and checks only this file's timestamp; the kernels also inline
+helpers of :mod:`replication.model` (the reward, the feasibility bits) and of
+:mod:`replication.learning.qrow` (the row statistics, the k-th action, the update), so the
+digest of those modules' source is part of every kernel's name (:func:`_tag`): editing them
+compiles anew instead of running a stale cached kernel.
 """
 
 from __future__ import annotations
@@ -66,14 +68,13 @@ from typing import Callable, NamedTuple
 import numba
 import numpy as np
 
+from replication.learning.qrow import ALL_ACTIONS, JIT, nth_action, q_update, row_stats
 from replication.model.feasibility import action_bits, slack_bucket
 from replication.model.mdp import N_ACTIONS, Reward, Terms, reward
 
-# error_model="numpy": no zero-division checks in the hot loop (no divisor here can be zero:
-# x / ξ only runs when x < ξ, and N - 1 - s >= 1); the arithmetic itself is unchanged.
-JIT = dict(cache=True, error_model="numpy")
 EAVE_DIGITS = 10
 EAVE_BASE_POW = 5 ** EAVE_DIGITS
+_MOVES = np.uint64(N_ACTIONS)  # unsigned digits: no sign corrections of % and //
 
 
 class Params(NamedTuple):
@@ -154,76 +155,11 @@ class Kernels(NamedTuple):
     rollouts: Callable  #: (Q, tables, params, eave_paths, out: Rollouts) -> None
 
 
-# The helpers take (Q, t, u, e) and index scalars: slicing Q[t, u, e] would create an array view,
-# whose reference counting costs more than the rest of a step. For the same reason the kernels
-# unpack the tables once, hand the helpers single arrays (never a named tuple of arrays, nor the
-# generator) and draw every random number themselves.
-
-@numba.njit(inline="always", **JIT)
-def _row(Q, t, u, e, steps, bits, use_mask, left):
-    """(max, first argmax, number of maxima, the maxima as bits) of row (t, u, e) over the
-    allowed actions (all five without the mask; ``left``: slots left after the move; ``steps``,
-    ``bits``: the feasibility tables): the bootstrap term of Eq. (15) and the greedy choice of
-    Eq. (14). Branch-free selects (data-dependent branches mispredict on learned Q values); the
-    five actions unrolled."""
-    q0 = Q[t, u, e, 0]
-    q1 = Q[t, u, e, 1]
-    q2 = Q[t, u, e, 2]
-    q3 = Q[t, u, e, 3]
-    q4 = Q[t, u, e, 4]
-    if use_mask:
-        b = action_bits(steps, bits, u, left)
-        q0 = q0 if b & 1 else -np.inf
-        q1 = q1 if b & 2 else -np.inf
-        q2 = q2 if b & 4 else -np.inf
-        q3 = q3 if b & 8 else -np.inf
-        q4 = q4 if b & 16 else -np.inf
-    best = max(max(max(q0, q1), max(q2, q3)), q4)
-    arg = 4
-    arg = 3 if q3 == best else arg
-    arg = 2 if q2 == best else arg
-    arg = 1 if q1 == best else arg
-    arg = 0 if q0 == best else arg
-    count = (int(q0 == best) + int(q1 == best) + int(q2 == best) + int(q3 == best)
-             + int(q4 == best))
-    ties = (int(q0 == best) | (int(q1 == best) << 1) | (int(q2 == best) << 2)
-            | (int(q3 == best) << 3) | (int(q4 == best) << 4))
-    return best, arg, count, ties
-
-
-@numba.njit(inline="always", **JIT)
-def _nth(actions, frac):
-    """The floor(n frac)-th (0-based) of the n actions set in the bits ``actions``: the
-    exploring action of Eq. (18) under the mask (frac = x / ξ), or a uniform choice among tied
-    greedy actions (D12, frac uniform)."""
-    n = ((actions & 1) + ((actions >> 1) & 1) + ((actions >> 2) & 1) + ((actions >> 3) & 1)
-         + ((actions >> 4) & 1))
-    k = min(int(frac * n), n - 1)
-    for a in range(N_ACTIONS):
-        if (actions >> a) & 1:
-            if k == 0:
-                return a
-            k -= 1
-    return 0  # unreachable
-
-
-@numba.njit(inline="always", **JIT)
-def _update(Q, NV, t, u, e, a, target, alpha, alpha_tab, alpha_mode):
-    """Eq. (15): Q(s, a) += α (target - Q(s, a)), α constant or by visit count."""
-    if alpha_mode == 1:
-        nv = min(NV[t, u, e, a] + 1, alpha_tab.shape[0] - 1)
-        NV[t, u, e, a] = nv
-        al = alpha_tab[nv]
-    else:
-        al = alpha
-    Q[t, u, e, a] += al * (target - Q[t, u, e, a])
-
-
 def _inlined_source_digest() -> str:
     """Digest of the source files of the helpers the kernels inline from other modules."""
     h = hashlib.sha256()
     for path in dict.fromkeys(inspect.getsourcefile(fn.py_func)
-                              for fn in (reward, action_bits, slack_bucket)):
+                              for fn in (reward, action_bits, slack_bucket, row_stats)):
         with open(path, "rb") as f:
             h.update(f.read())
     return h.hexdigest()[:10]
@@ -241,6 +177,10 @@ def _tag(st: Structure) -> str:
     extra = f"s{st.slack_levels}d{st.deadline}" if st.slack_levels or st.deadline else ""
     return "".join(str(int(v)) for v in flat) + extra + "_" + _INLINED
 
+
+# The kernels unpack the tables once and hand the helpers single arrays (never a named tuple of
+# arrays, nor the generator: reference counting on every step) and draw every random number
+# themselves.
 
 def _make_train(st: Structure):
     time_aware, use_mask, landing_mode, alpha_mode = st.time_aware, st.mask, st.landing_mode, \
@@ -262,7 +202,8 @@ def _make_train(st: Structure):
         for ep in range(n_episodes):  # Alg. 1, l. 2
             u, e = np.uint32(tables.start), np.uint32(tables.eave_start)  # Alg. 1, l. 3
             sr = secrecy[u, e]
-            sec_sum, ret, landed, landing_slot, n_dec, digits, left_d = sr, 0.0, False, 0, 0, 0, 0
+            sec_sum, ret, landed, landing_slot, n_dec, left_d = sr, 0.0, False, 0, 0, 0
+            digits, move = np.uint64(0), np.uint64(0)
             failed = False  # deadline 1: the landing point went out of reach, the episode ended
             # row statistics of the state just entered, computed for the bootstrap; the next
             # greedy decision reuses them unless the update changed that very row
@@ -274,24 +215,26 @@ def _make_train(st: Structure):
             for s in range(n_slots - 1):  # Alg. 1, l. 4 (N - 1 decisions, D6)
                 if walk <= 1:
                     if left_d == 0:  # D13: ten eave moves per uniform draw
-                        digits = min(int(rng.random() * EAVE_BASE_POW), EAVE_BASE_POW - 1)
+                        digits = np.uint64(min(int(rng.random() * EAVE_BASE_POW),
+                                               EAVE_BASE_POW - 1))
                         left_d = EAVE_DIGITS
-                    move = digits % N_ACTIONS
-                    digits //= N_ACTIONS
+                    move = digits % _MOVES
+                    digits //= _MOVES
                     left_d -= 1
                     if walk == 1:  # the second eave's move (D36)
                         if left_d == 0:
-                            digits = min(int(rng.random() * EAVE_BASE_POW), EAVE_BASE_POW - 1)
+                            digits = np.uint64(min(int(rng.random() * EAVE_BASE_POW),
+                                                   EAVE_BASE_POW - 1))
                             left_d = EAVE_DIGITS
-                        move = move * N_ACTIONS + digits % N_ACTIONS
-                        digits //= N_ACTIONS
+                        move = move * _MOVES + digits % _MOVES
+                        digits //= _MOVES
                         left_d -= 1
                 else:  # D36: invert the model's cumulative move probabilities
                     xe = rng.random()
                     row = u if walk == 3 else 0
-                    move = 0
+                    move = np.uint64(0)
                     while xe >= cum[row, e, move]:
-                        move += 1
+                        move += np.uint64(1)
                 a, r = -1, 0.0
                 if landed or failed:  # D9: hover at the landing point, the eave keeps walking
                     e = np.uint32(eave_next[e, move])
@@ -303,16 +246,16 @@ def _make_train(st: Structure):
                     if levels:  # the slack bucket is the row; slack <= 0 has one eave row
                         tq = slack_bucket(steps, u, left + 1, levels)
                         eq = e if tq >= 2 else np.uint32(0)
+                    b = action_bits(steps, bits, u, left) if use_mask else ALL_ACTIONS
                     x = rng.random()  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
                     if x < xi:
-                        a = (_nth(action_bits(steps, bits, u, left), x / xi) if use_mask
+                        a = (nth_action(b, x / xi) if use_mask
                              else min(int(x / xi * N_ACTIONS), N_ACTIONS - 1))
                     else:
                         if not cached:
-                            c_best, c_arg, c_count, c_ties = _row(Q, tq, u, eq, steps, bits,
-                                                                  use_mask, left)
+                            c_best, c_arg, c_count, c_ties = row_stats(Q, tq, u, eq, b)
                         # D12: one more uniform picks among tied greedy actions
-                        a = c_arg if c_count == 1 else _nth(c_ties, rng.random())
+                        a = c_arg if c_count == 1 else nth_action(c_ties, rng.random())
                     un = np.uint32(uav_next[u, a])  # Alg. 1, l. 6: next state, reward (17)
                     en = np.uint32(eave_next[e, move])
                     r, landed = reward(secrecy, r_d, d_l, landing, n_slots, w, terms, gamma, u,
@@ -329,22 +272,24 @@ def _make_train(st: Structure):
                     else:
                         target = r
                         if not (landed or failed) and (s < n_slots - 2 or end_boot):  # D11
+                            # without mask_boot the bootstrap still skips off-plane moves: the
+                            # deadline part of the mask is dropped (column 0 of the bits)
                             tn, enq = (s + 1 if time_aware else 0), en
                             if levels:
                                 tn = slack_bucket(steps, un, left, levels)
                                 enq = en if tn >= 2 else np.uint32(0)
-                            # without mask_boot the bootstrap still skips off-plane moves: the
-                            # deadline part of the mask is dropped
-                            c_best, c_arg, c_count, c_ties = _row(
-                                Q, tn, un, enq, steps, bits, use_mask,
-                                left - 1 if mask_boot else 1 << 30)
+                            bn = ALL_ACTIONS
+                            if use_mask:
+                                bn = (action_bits(steps, bits, un, left - 1) if mask_boot
+                                      else bits[un, 0])
+                            c_best, c_arg, c_count, c_ties = row_stats(Q, tn, un, enq, bn)
                             target = r + gamma * c_best
                             # with the deadline-free bootstrap the row is also the masked
                             # decision row whenever the deadline does not bind next slot
                             cached = (tn != tq or un != u or enq != eq) and (
                                 mask_boot == use_mask or steps[un] + 2 - left <= 0)
-                        _update(Q, NV, tq, u, eq, a, target, alpha, alpha_tab,
-                                alpha_mode)  # Alg. 1, l. 7: Eq. (15)
+                        q_update(Q, NV, tq, u, eq, a, target, alpha, alpha_tab,
+                                 alpha_mode)  # Alg. 1, l. 7: Eq. (15)
                     ret += r
                     n_dec += 1
                     u, e = un, en  # Alg. 1, l. 8
@@ -354,8 +299,8 @@ def _make_train(st: Structure):
                     out.uav[ep, s + 1], out.eave[ep, s + 1], out.action[ep, s] = u, e, a
                     out.reward[ep, s + 1], out.secrecy_rate[ep, s + 1] = r, sr
             if landed and landing_mode == 1:
-                _update(Q, NV, tail[0], tail[1], tail[2], tail[3], tail_target, alpha,
-                        alpha_tab, alpha_mode)
+                q_update(Q, NV, tail[0], tail[1], tail[2], tail[3], tail_target, alpha,
+                         alpha_tab, alpha_mode)
             out.xi[ep], out.episode_return[ep], out.avg_secrecy_rate[ep] = (
                 xi, ret, sec_sum / n_slots)  # Eq. (8)
             out.landed[ep] = landed if terms.terminal else u == landing
@@ -393,7 +338,9 @@ def _make_rollouts(st: Structure):
                     if levels:
                         tq = slack_bucket(steps, u, n_slots - 1 - s, levels)
                         eq = e if tq >= 2 else np.uint32(0)
-                    a = _row(Q, tq, u, eq, steps, bits, use_mask, n_slots - 2 - s)[1]
+                    b = (action_bits(steps, bits, u, n_slots - 2 - s) if use_mask
+                         else ALL_ACTIONS)
+                    a = row_stats(Q, tq, u, eq, b)[1]
                     un = np.uint32(uav_next[u, a])
                     r, landed = reward(secrecy, r_d, d_l, landing, n_slots, w, terms, gamma, u,
                                        un, en, uav_off[u, a], s)

@@ -1,0 +1,91 @@
+"""The per-step helpers that the Q-learning kernels of :mod:`replication.learning.kernel` inline:
+the statistics of one Q row (the bootstrap max of Eq. (15), the greedy choice of Eq. (14)), the
+k-th of a set of actions (exploration under the mask, Eq. (18), and greedy ties, D12), and the
+update of Eq. (15).
+
+Action sets are bits (bit a = action a; :data:`ALL_ACTIONS` without the mask). The helpers take
+(Q, t, u, e) and index scalars: slicing Q[t, u, e] would create an array view, whose reference
+counting costs more than the rest of a step.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from replication.model.mdp import N_ACTIONS
+
+# error_model="numpy": no zero-division checks in the hot loop (no divisor in the kernels can be
+# zero: x / ξ only runs when x < ξ, and N - 1 - s >= 1); the arithmetic itself is unchanged.
+JIT = dict(cache=True, error_model="numpy")
+#: every action allowed (no mask)
+ALL_ACTIONS = (1 << N_ACTIONS) - 1
+
+
+def _set_bits_tables() -> tuple[np.ndarray, np.ndarray]:
+    """(COUNT, NTH): ``COUNT[b]`` the number of bits set in b, ``NTH[b, k]`` the k-th (0-based)
+    set bit of b for k < COUNT[b], else 0, for every action set b."""
+    count = np.zeros(ALL_ACTIONS + 1, np.int64)
+    nth = np.zeros((ALL_ACTIONS + 1, N_ACTIONS), np.int64)
+    for b in range(ALL_ACTIONS + 1):
+        set_bits = [a for a in range(N_ACTIONS) if (b >> a) & 1]
+        count[b] = len(set_bits)
+        nth[b, :len(set_bits)] = set_bits
+    return count, nth
+
+
+COUNT, NTH = _set_bits_tables()
+
+
+@numba.njit(inline="always", **JIT)
+def row_stats(Q, t, u, e, b):
+    """(max, first argmax, number of maxima, the maxima as bits) of row (t, u, e) over the
+    actions set in the bits ``b`` (:data:`ALL_ACTIONS`: all five; a constant, the selects then
+    vanish): the bootstrap term of Eq. (15) and the greedy choice of Eq. (14). Branch-free
+    selects (data-dependent branches mispredict on learned Q values); the five actions
+    unrolled."""
+    q0 = Q[t, u, e, 0]
+    q1 = Q[t, u, e, 1]
+    q2 = Q[t, u, e, 2]
+    q3 = Q[t, u, e, 3]
+    q4 = Q[t, u, e, 4]
+    q0 = q0 if b & 1 else -np.inf
+    q1 = q1 if b & 2 else -np.inf
+    q2 = q2 if b & 4 else -np.inf
+    q3 = q3 if b & 8 else -np.inf
+    q4 = q4 if b & 16 else -np.inf
+    best = max(max(max(q0, q1), max(q2, q3)), q4)
+    arg = 4
+    arg = 3 if q3 == best else arg
+    arg = 2 if q2 == best else arg
+    arg = 1 if q1 == best else arg
+    arg = 0 if q0 == best else arg
+    count = (int(q0 == best) + int(q1 == best) + int(q2 == best) + int(q3 == best)
+             + int(q4 == best))
+    ties = (int(q0 == best) | (int(q1 == best) << 1) | (int(q2 == best) << 2)
+            | (int(q3 == best) << 3) | (int(q4 == best) << 4))
+    return best, arg, count, ties
+
+
+@numba.njit(inline="always", **JIT)
+def nth_action(actions, frac):
+    """The floor(n frac)-th (0-based, at most the last) of the n actions set in the bits
+    ``actions``, 0 if none: the exploring action of Eq. (18) under the mask (frac = x / ξ), or
+    a uniform choice among tied greedy actions (D12, frac uniform). Two table reads
+    (:data:`COUNT`, :data:`NTH`) instead of a scan whose branches depend on the draw."""
+    n = COUNT[actions]
+    k = min(int(frac * n), n - 1)
+    return NTH[actions, k if k > 0 else 0]
+
+
+@numba.njit(inline="always", **JIT)
+def q_update(Q, NV, t, u, e, a, target, alpha, alpha_tab, alpha_mode):
+    """Eq. (15): Q(s, a) += α (target - Q(s, a)), α constant or by visit count (``NV`` counts
+    the visits, ``alpha_tab`` holds α by count: ``Variant.params``)."""
+    if alpha_mode == 1:
+        nv = min(NV[t, u, e, a] + 1, alpha_tab.shape[0] - 1)
+        NV[t, u, e, a] = nv
+        al = alpha_tab[nv]
+    else:
+        al = alpha
+    Q[t, u, e, a] += al * (target - Q[t, u, e, a])
