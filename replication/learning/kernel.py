@@ -51,8 +51,11 @@ not learn).
 Point indices are unsigned inside the kernels (``np.uint32`` of the int32 tables): numba then
 indexes without the negative-index correction, which sat on every step's critical path. The
 eave's move digits are unsigned too (``np.uint64``): ``%`` and ``//`` then need no sign
-correction. numba caches each kernel on disk and checks only this file's timestamp; the kernels also inline
-helpers of :mod:`replication.model` (the reward, the feasibility bits) and of
+correction. With the visit-count step size, the bootstrap of each step prefetches the visit
+counts of the state entered, which the next step's update reads
+(:func:`replication.learning.qrow.prefetch_row`, a hint: no value changes). numba caches each
+kernel on disk and checks only this file's timestamp; the kernels also inline helpers of
+:mod:`replication.model` (the reward, the feasibility bits) and of
 :mod:`replication.learning.qrow` (the row statistics, the k-th action, the update), so the
 digest of those modules' source is part of every kernel's name (:func:`_tag`): editing them
 compiles anew instead of running a stale cached kernel.
@@ -68,7 +71,8 @@ from typing import Callable, NamedTuple
 import numba
 import numpy as np
 
-from replication.learning.qrow import ALL_ACTIONS, JIT, nth_action, q_update, row_stats
+from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row, q_update,
+                                       row_stats)
 from replication.model.feasibility import action_bits, slack_bucket
 from replication.model.mdp import N_ACTIONS, Reward, Terms, reward
 
@@ -282,6 +286,8 @@ def _make_train(st: Structure):
                             if use_mask:
                                 bn = (action_bits(steps, bits, un, left - 1) if mask_boot
                                       else bits[un, 0])
+                            if alpha_mode == 1:  # the next update's visit count
+                                prefetch_row(NV, tn, un, enq)
                             c_best, c_arg, c_count, c_ties = row_stats(Q, tn, un, enq, bn)
                             target = r + gamma * c_best
                             # with the deadline-free bootstrap the row is also the masked

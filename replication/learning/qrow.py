@@ -1,7 +1,8 @@
 """The per-step helpers that the Q-learning kernels of :mod:`replication.learning.kernel` inline:
 the statistics of one Q row (the bootstrap max of Eq. (15), the greedy choice of Eq. (14)), the
-k-th of a set of actions (exploration under the mask, Eq. (18), and greedy ties, D12), and the
-update of Eq. (15).
+k-th of a set of actions (exploration under the mask, Eq. (18), and greedy ties, D12), the
+update of Eq. (15), and a prefetch hint for a row read soon (CPython: a no-op, so the
+pure-Python twin runs the same code).
 
 Action sets are bits (bit a = action a; :data:`ALL_ACTIONS` without the mask). The helpers take
 (Q, t, u, e) and index scalars: slicing Q[t, u, e] would create an array view, whose reference
@@ -12,6 +13,9 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic, overload
 
 from replication.model.mdp import N_ACTIONS
 
@@ -89,3 +93,43 @@ def q_update(Q, NV, t, u, e, a, target, alpha, alpha_tab, alpha_mode):
     else:
         al = alpha
     Q[t, u, e, a] += al * (target - Q[t, u, e, a])
+
+
+def prefetch_row(arr, t, u, e):
+    """Hint that row (t, u, e) of ``arr`` is read soon (nothing else; in CPython, nothing at
+    all: the jitted code prefetches its cache lines, :func:`_prefetch_row`)."""
+
+
+@intrinsic
+def _prefetch_row(typingctx, arr, t, u, e):
+    """``llvm.prefetch`` (read, high locality, data) of the first and the last element of row
+    (t, u, e) of the C-contiguous 4-d ``arr``: the row may straddle two cache lines."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 4):
+        return None
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        head = [context.cast(builder, v, ty, types.intp)
+                for v, ty in zip(args[1:], signature.args[1:])]
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty,
+                                            "llvm.prefetch." + i8p.intrinsic_name)
+        last = builder.sub(cgutils.unpack_tuple(builder, ary.shape)[3],
+                           context.get_constant(types.intp, 1))
+        for k in (context.get_constant(types.intp, 0), last):
+            ptr = cgutils.get_item_pointer(context, builder, aryty, ary, head + [k],
+                                           wraparound=False)
+            builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return types.void(arr, t, u, e), codegen
+
+
+@overload(prefetch_row, inline="always")
+def _prefetch_row_jit(arr, t, u, e):
+    def impl(arr, t, u, e):
+        _prefetch_row(arr, t, u, e)
+    return impl

@@ -41,3 +41,20 @@ def test_row_stats_under_a_mask(fn):
     assert fn(q, 0, 0, 0, qrow.ALL_ACTIONS) == (9.0, 4, 1, 0b10000)
     assert fn(q, 0, 0, 0, 0b01111) == (7.0, 1, 2, 0b00110)  # action 4 masked: a tie of 1, 2
     assert fn(q, 0, 0, 0, 0b01001) == (3.0, 0, 1, 0b00001)
+
+
+def test_prefetch_row_is_only_a_hint():
+    """In CPython nothing; jitted, it compiles (llvm.prefetch of the row's first and last
+    element) and changes nothing."""
+    import numba
+
+    @numba.njit
+    def touch(a, t, u, e):
+        qrow.prefetch_row(a, t, u, e)
+        return a[t, u, e, 4]
+
+    a = np.arange(2 * 3 * 4 * 5, dtype=np.int32).reshape(2, 3, 4, 5)
+    before = a.copy()
+    assert qrow.prefetch_row(a, 1, np.uint32(2), np.uint32(3)) is None
+    assert touch(a, 1, np.uint32(2), np.uint32(3)) == a[1, 2, 3, 4]
+    np.testing.assert_array_equal(a, before)
