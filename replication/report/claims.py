@@ -6,7 +6,8 @@ D39-D43); the claims of its text, C5-C7, are in :mod:`.claims_text`.
 fraction on the calibration seeds); D22's verdict thresholds were fixed after the first
 full-scale report on the same seeds 0-9 had been generated and read, so they are not blind to
 its numbers; the readings, paired statistics and C5-C7 rules of D39-D43 were committed before
-they were computed on any data. Each rule is a pure function of tables that can be built by
+they were computed on any data, but after that report (and the C1 readings recomputed from it)
+had been read, and D48's after a referee had read the next one. Each rule is a pure function of tables that can be built by
 hand (``tests/report/test_claims.py`` puts synthetic inputs on both sides of every threshold).
 The report only renders what these functions return. Constraint (9b) (the UAV is at the
 landing point in slot N) is part of every rule: a flight that does not land is infeasible.

@@ -64,7 +64,9 @@ def section(ctx: Context) -> str:
         "seeds 100-101); D22's verdict thresholds were written after an earlier full-scale "
         "report on the same seeds 0-9 had been read, so they are not blind to its numbers; "
         "the readings, paired statistics and C5-C7 rules (D39-D43) were committed before they "
-        "were computed on any data. Every number and explanatory sentence below is computed "
+        "were computed on any data, but after that report and the C1 readings recomputed from "
+        "it had been read, and D48's readings after the next report had been read by a referee; "
+        "so none of these rules is blind to the numbers of seeds 0-9. Every number and explanatory sentence below is computed "
         "from those datasets by "
         "`replication/report/`.", "",
         "Intervals: 95 %. Between α (runs sharing their seeds' random streams) they are paired "
