@@ -4,6 +4,7 @@ thresholds, and the section's numbers are its own."""
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -23,13 +24,33 @@ def test_solves_rule(gap, min_land, expected):
     assert ablation.solves(_row("x", gap, gap, gap, min_land)) is expected
 
 
-@pytest.mark.parametrize("gap, lo, hi, expected", [
-    (0.93, 0.92, 0.94, True),     # Δ = 0.02 and the interval excludes the reference's 0.95
-    (0.945, 0.94, 0.95, False),   # Δ = 0.005: negligible
-    (0.93, 0.90, 0.96, False),    # Δ = 0.02 but the interval holds 0.95
-    (0.97, 0.965, 0.975, True)])  # better, and it matters
-def test_matters_rule(gap, lo, hi, expected):
-    assert ablation.matters(_row("x", gap, lo, hi), _row("ref", 0.95, 0.94, 0.96)) is expected
+REFS_GAP = {"straight_line": 0.0, "online_optimum": 1.0}  # gap closed = the rate itself
+
+
+def _per_seed(rows: dict) -> pd.DataFrame:
+    return pd.DataFrame([{"row": r, "seed": s, "exact_avg_secrecy_rate": v}
+                         for r, vals in rows.items() for s, v in enumerate(vals)])
+
+
+@pytest.mark.parametrize("row, expected", [
+    ([0.93, 0.92, 0.94], True),      # d = -0.02, -0.02, -0.02 (no spread): excludes 0
+    ([0.945, 0.94, 0.955], False),   # mean d = -0.005: negligible
+    ([0.90, 0.97, 0.92], False),     # mean d = -0.02 but d = -0.05, +0.03, -0.03: t holds 0
+    ([0.97, 0.965, 0.975], True)])   # d = +0.02, +0.025, +0.025: better, and it matters
+def test_matters_rule_is_paired(row, expected):
+    ps = _per_seed({"x": row, "ref": [0.95, 0.94, 0.95]})
+    assert ablation.matters(ps, REFS_GAP, "x", "ref") is expected
+
+
+def test_paired_gap_uses_shared_seeds_and_a_t_interval():
+    ps = _per_seed({"x": [0.90, 0.97, 0.92, 0.5], "ref": [0.95, 0.94, 0.95]})
+    ps = ps[~((ps["row"] == "ref") & (ps["seed"] == 3))]
+    est, lo, hi, n = ablation.paired_gap(ps, REFS_GAP, "x", "ref")
+    d = np.array([-0.05, 0.03, -0.03])  # seed 3 is held by x only
+    half = 4.302652729911275 * d.std(ddof=1) / np.sqrt(3)  # t_{0.975, 2}
+    assert n == 3 and est == pytest.approx(d.mean())
+    assert (lo, hi) == pytest.approx((d.mean() - half, d.mean() + half))
+    assert ablation.paired_gap(ps, REFS_GAP, "x", "missing") is None
 
 
 def test_section_numbers_are_its_own():

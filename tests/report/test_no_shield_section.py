@@ -42,8 +42,11 @@ def test_section_numbers_are_its_own():
     table = pd.DataFrame([_row("P5", 0.945, 0.94, 0.95), _row("N0", 0.962, 0.96, 0.965),
                           _row("N1", 0.21, 0.2, 0.22, 1.0, "NO_SHIELD with slack resolution K = 1"),
                           _row("N4", 0.5, 0.4, 0.6, 0.7)])
-    per_seed = pd.DataFrame({"row": ["N0"] * 3 + ["P5"] * 3, "seed": [0, 1, 2] * 2,
-                             "exact_avg_secrecy_rate": [0.196, 0.196, 0.196, 0.194, 0.195, 0.1945],
+    # N1 and N4 sit far below N0 on every shared seed: their paired differences matter (D50)
+    per_seed = pd.DataFrame({"row": ["N0"] * 3 + ["P5"] * 3 + ["N1"] * 3 + ["N4"] * 3,
+                             "seed": [0, 1, 2] * 4,
+                             "exact_avg_secrecy_rate": [0.196, 0.196, 0.196, 0.194, 0.195, 0.1945,
+                                                        0.121, 0.122, 0.120, 0.15, 0.14, 0.16],
                              "exact_landing_probability": 1.0})
     comparison = pd.DataFrame({"policy": ["q_solver", "q_no_shield"], "n_seeds": [3, 3],
                                "n_paths": [300, 300], "mean_landing_slot": [200.0, 199.5],

@@ -6,14 +6,15 @@ It opens with the order-free attribution of the path P0 -> P5 (:func:`attributio
 Thresholds, fixed before the ablation was run (recorded in ``paper/deviations.md``, D27):
 ``TARGET_GAP`` = 0.9 (the issue's target) with a landing probability of at least
 ``MIN_LANDING`` = 0.999 on every seed; a change "matters" when it moves the mean gap closed by
-more than ``NEGLIGIBLE_GAP`` = 0.01 and its 95 % interval excludes the reference row's mean.
+more than ``NEGLIGIBLE_GAP`` = 0.01 and, since D50, the 95 % Student-t interval of the per-seed
+differences (row minus reference, over their shared seeds) excludes 0.
 """
 
 from __future__ import annotations
 
 import pandas as pd
 
-from replication.analysis import runs
+from replication.analysis import metrics, runs
 from replication.analysis.runs import Context
 from replication.experiments.attribution import FACTORS
 from replication.report.attribution import attribution_markdown
@@ -39,10 +40,28 @@ def solves(r) -> bool:
     return r["exact_gap_closed"] >= TARGET_GAP and r["min_exact_landing_probability"] >= MIN_LANDING
 
 
-def matters(r, ref) -> bool:
-    """A change off ``ref`` matters: |Δ gap| > 0.01 and the row's CI excludes ref's mean."""
-    return (abs(r["exact_gap_closed"] - ref["exact_gap_closed"]) > NEGLIGIBLE_GAP
-            and not r["exact_gap_ci_low"] <= ref["exact_gap_closed"] <= r["exact_gap_ci_high"])
+def paired_gap(per_seed: pd.DataFrame, refs: dict, row: str, ref_row: str):
+    """(mean, low, high, n) of exact gap closed of ``row`` minus ``ref_row`` per seed both hold
+    (they share the seed's random streams), 95 % Student-t interval (D42, D50); None without a
+    shared seed."""
+    span = refs["online_optimum"] - refs["straight_line"]
+    rates = per_seed.pivot_table(index="seed", columns="row", values="exact_avg_secrecy_rate")
+    if not {row, ref_row} <= set(rates.columns):
+        return None
+    d = ((rates[row] - rates[ref_row]) / span).dropna().to_numpy(float)
+    if not len(d):
+        return None
+    return (*metrics.paired_t_ci(d), len(d))
+
+
+def matters(per_seed: pd.DataFrame, refs: dict, row: str, ref_row: str) -> bool:
+    """A change off ``ref_row`` matters (D50): the paired mean difference of gap closed is larger
+    than 0.01 in size and its interval excludes 0."""
+    p = paired_gap(per_seed, refs, row, ref_row)
+    if p is None:
+        return False
+    est, lo, hi, _ = p
+    return abs(est) > NEGLIGIBLE_GAP and (lo > 0 or hi < 0)
 
 
 def first_budget(curve: pd.DataFrame, row: str, refs: dict, target: float = TARGET_GAP):
@@ -133,7 +152,7 @@ def _path_bullets(t: pd.DataFrame) -> list[str]:
     return out
 
 
-def _single_change_bullets(t: pd.DataFrame) -> list[str]:
+def _single_change_bullets(t: pd.DataFrame, per_seed: pd.DataFrame, refs: dict) -> list[str]:
     """Single changes to the paper's learner (A rows) and to SOLVER (S rows)."""
     out = []
     single = [r for r in ("A1", "A2", "A3", "A4", "A5") if r in t.index]
@@ -154,11 +173,11 @@ def _single_change_bullets(t: pd.DataFrame) -> list[str]:
     around = [r for r in t.index if r.startswith("S")]
     if around and "P5" in t.index:
         ref = t.loc["P5"]
-        hurt = [r for r in around if matters(t.loc[r], ref) and
+        hurt = [r for r in around if matters(per_seed, refs, r, "P5") and
                 t.loc[r].exact_gap_closed < ref.exact_gap_closed]
-        helped = [r for r in around if matters(t.loc[r], ref) and
+        helped = [r for r in around if matters(per_seed, refs, r, "P5") and
                   t.loc[r].exact_gap_closed > ref.exact_gap_closed]
-        none = [r for r in around if not matters(t.loc[r], ref)]
+        none = [r for r in around if not matters(per_seed, refs, r, "P5")]
         if hurt:
             out.append("- **Single changes to SOLVER that matter** (worse): " + "; ".join(
                 f"{r} {t.loc[r].what.removeprefix('SOLVER ')}: {t.loc[r].exact_gap_closed:.1%}"
@@ -170,8 +189,9 @@ def _single_change_bullets(t: pd.DataFrame) -> list[str]:
                 + ("one configuration that solves (9)" if solves(ref) else "one configuration")
                 + ", not the best one found).")
         if none:
-            out.append(f"- **No measurable effect** (within {NEGLIGIBLE_GAP:.0%} of SOLVER's "
-                       "gap, or inside its interval): " + ", ".join(
+            out.append(f"- **No measurable effect** (paired over the shared seeds, the mean "
+                       f"difference from SOLVER's gap closed within {NEGLIGIBLE_GAP:.0%}, or its "
+                       "interval contains 0; D50): " + ", ".join(
                            f"{r} ({t.loc[r].what.removeprefix('SOLVER ')})" for r in none) + ".")
     return out
 
@@ -199,14 +219,17 @@ def _curve_bullet(curve: pd.DataFrame, refs: dict) -> list[str]:
 
 
 def ablation_markdown(table: pd.DataFrame, curve: pd.DataFrame, refs: dict, figure: str,
-                      lead: str = "") -> str:
+                      lead: str = "", per_seed: pd.DataFrame | None = None) -> str:
     """The section from the ablation tables; ``figure`` is the sample-efficiency plot's link,
-    ``lead`` the part that opens it (the attribution, :func:`attribution_part`)."""
+    ``lead`` the part that opens it (the attribution, :func:`attribution_part`), ``per_seed``
+    each row's per-seed exact rates (for the paired "matters" rule, D50)."""
+    per_seed = per_seed if per_seed is not None else pd.DataFrame(
+        columns=["row", "seed", "exact_avg_secrecy_rate"])
     t = table.set_index("row", drop=False)
     out = ["## What it takes for Q-learning to solve problem (9)", ""]
     out += [lead] if lead else []
     out += [_intro(table, refs), ""]
-    out += _path_bullets(t) + _single_change_bullets(t) + _curve_bullet(curve, refs)
+    out += _path_bullets(t) + _single_change_bullets(t, per_seed, refs) + _curve_bullet(curve, refs)
     out += ["", table_markdown(table), "", f"![sample efficiency]({figure})", ""]
     return "\n".join(out)
 
@@ -221,4 +244,4 @@ def section(ctx: Context) -> str:
     ab = runs.ablation_tables(ctx)
     return ablation_markdown(ab["table"], ab["curve"], ab["references"],
                              rel(ctx.figures / "sample_efficiency.png", ctx.out),
-                             lead=attribution_part(ctx))
+                             lead=attribution_part(ctx), per_seed=ab["per_seed"])

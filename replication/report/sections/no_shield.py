@@ -102,10 +102,9 @@ def _landing_sentence(comparison: pd.DataFrame | None) -> list[str]:
     return [text + "."]
 
 
-def _choice_sentence(t: pd.DataFrame) -> list[str]:
+def _choice_sentence(t: pd.DataFrame, per_seed: pd.DataFrame, refs: dict) -> list[str]:
     if REFERENCE not in t.index:
         return []
-    ref = t.loc[REFERENCE]
     parts = []
 
     def label(r: str) -> str:
@@ -119,7 +118,8 @@ def _choice_sentence(t: pd.DataFrame) -> list[str]:
             f"{r} ({label(r)}) "
             f"{t.loc[r].exact_gap_closed:.1%}, "
             f"P(9b) ≥ {t.loc[r].min_exact_landing_probability:.3f}"
-            + (" — matters" if r != REFERENCE and ablation.matters(t.loc[r], ref) else "")
+            + (" — matters" if r != REFERENCE and ablation.matters(per_seed, refs, r, REFERENCE)
+               else "")
             for r in have))
     if not parts:
         return []
@@ -134,7 +134,7 @@ def closing_markdown(table: pd.DataFrame, per_seed: pd.DataFrame, refs: dict,
     head = ["### Learning (9b) without a shield", ""]
     if REFERENCE not in t.index:
         return "\n".join(head + ["The ablation of this run has no row N0."]) + "\n"
-    lines = [_headline(t, per_seed, refs)] + _landing_sentence(comparison) + _choice_sentence(t)
+    lines = [_headline(t, per_seed, refs)] + _landing_sentence(comparison) + _choice_sentence(t, per_seed, refs)
     return "\n".join(head + lines) + "\n"
 
 
