@@ -40,10 +40,11 @@ def solves(r) -> bool:
     return r["exact_gap_closed"] >= TARGET_GAP and r["min_exact_landing_probability"] >= MIN_LANDING
 
 
-def paired_gap(per_seed: pd.DataFrame, refs: dict, row: str, ref_row: str):
+def paired_gap(per_seed: pd.DataFrame, refs: dict, row: str, ref_row: str,
+               interval=metrics.paired_t_ci):
     """(mean, low, high, n) of exact gap closed of ``row`` minus ``ref_row`` per seed both hold
-    (they share the seed's random streams), 95 % Student-t interval (D42, D50); None without a
-    shared seed."""
+    (they share the seed's random streams), with ``interval`` over those seeds (default the 95 %
+    Student-t interval of D42, D50); None without a shared seed."""
     span = refs["online_optimum"] - refs["straight_line"]
     rates = per_seed.pivot_table(index="seed", columns="row", values="exact_avg_secrecy_rate")
     if not {row, ref_row} <= set(rates.columns):
@@ -51,7 +52,7 @@ def paired_gap(per_seed: pd.DataFrame, refs: dict, row: str, ref_row: str):
     d = ((rates[row] - rates[ref_row]) / span).dropna().to_numpy(float)
     if not len(d):
         return None
-    return (*metrics.paired_t_ci(d), len(d))
+    return (*interval(d), len(d))
 
 
 def matters(per_seed: pd.DataFrame, refs: dict, row: str, ref_row: str) -> bool:

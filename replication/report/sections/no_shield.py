@@ -41,16 +41,9 @@ def meets_target(r) -> bool:
 
 
 def paired_gap_difference(per_seed: pd.DataFrame, refs: dict, a: str, b: str):
-    """(mean, low, high) of gap closed of row ``a`` minus row ``b`` over the seeds both hold
-    (95 % bootstrap over seeds), and the number of those seeds; None without a shared seed."""
-    span = refs["online_optimum"] - refs["straight_line"]
-    rates = per_seed.pivot_table(index="seed", columns="row", values="exact_avg_secrecy_rate")
-    if not {a, b} <= set(rates.columns):
-        return None
-    d = ((rates[a] - rates[b]) / span).dropna().to_numpy()
-    if not len(d):
-        return None
-    return (*bootstrap_ci(d), len(d))
+    """(mean, low, high, n) of gap closed of row ``a`` minus row ``b`` over the seeds both hold,
+    95 % bootstrap over seeds (D31); None without a shared seed."""
+    return ablation.paired_gap(per_seed, refs, a, b, interval=bootstrap_ci)
 
 
 def _slot(comparison: pd.DataFrame | None, policy: str):
