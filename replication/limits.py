@@ -70,7 +70,8 @@ def memory_estimate(cfg: Any, optimum: bool = False,
     ``replication compare`` over ``paths`` eave paths."""
     s, l, e = cfg.scenario, cfg.learning, cfg.experiment
     k = int(round(s.plane_size_m / s.grid_spacing_m)) + 1
-    u, m = k * k, (s.eave_points * s.eave_points) ** getattr(s, "eave_count", 1)  # joint (D35)
+    eaves = getattr(s, "eave_count", 1)
+    u, m = k * k, (s.eave_points * s.eave_points) ** eaves  # joint eave points (D35)
     n = s.n_slots
     t = n - 1 if l.time_aware else 1
     ep, p = l.episodes, e.eval_paths
@@ -80,7 +81,6 @@ def memory_estimate(cfg: Any, optimum: bool = False,
         return max(pairs, key=lambda fp: fp[1])[0]
 
     q_field = largest((f_u, u), (f_e, m), ("learning.time_aware" if l.time_aware else f_u, t))
-    eaves = getattr(s, "eave_count", 1)
     # uav, eave int32 (a second eave's x and y int32 more); action int8; reward, secrecy float32
     per_slot = 4 + 4 + 1 + 4 + 4 + (eaves - 1) * 8
     evals = max(1, round(10_000 / e.eval_every)) if e.eval_every else 0

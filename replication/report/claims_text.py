@@ -197,18 +197,17 @@ def claim_c7(table: pd.DataFrame, refs: dict) -> Claim:
                  "rate and completes its flight task", verdict, rule, ev, {"statistic": stat})
 
 
-def c7_calibration_line(rows: pd.DataFrame, cal_rows: pd.DataFrame, refs: dict) -> str:
+def c7_calibration_line(rows: pd.DataFrame, settings: dict[str, pd.DataFrame],
+                        refs: dict) -> str:
     """What C7's calibration readings that reproduce are (D48): their margin over the straight
-    line, where their greedy flights land (sampled) and how far the open-loop optimum is."""
+    line, where their greedy flights land (sampled) and how far the open-loop optimum is;
+    ``settings``: each reading's per-seed calibration rows by label
+    (:func:`replication.report.readings.landing_settings`)."""
     cal = rows[~rows["calibration"].str.startswith("reported")]
     won = cal[cal["verdict"] == REPRODUCED]
     if not len(won):
         return f"no calibration reading reproduces C7 (of {len(cal)})"
-    slots = []
-    for label in won["calibration"]:
-        z, e, q = (float(part.split("=")[1]) for part in label.split(", "))
-        sub = cal_rows[(cal_rows["zeta"] == z) & (cal_rows["eta"] == e) & (cal_rows["q0"] == q)]
-        slots.append(float(sub["greedy_landing_slot"].mean()))
+    slots = [float(settings[label]["greedy_landing_slot"].mean()) for label in won["calibration"]]
     return (f"{len(won)} of {len(cal)} calibration readings reproduce C7: they beat the straight "
             f"line by {won['statistic'].min():.5f} to {won['statistic'].max():.5f} bit/s/Hz "
             f"(exact), their greedy flights land at mean slot {min(slots):.0f} to "

@@ -72,12 +72,19 @@ def decided_claims(ctx: Context) -> tuple[claims.Claim, ...]:
                claims_text.claim_c6(adaptation.online_cost(ctx)),
                claims_text.claim_c7(ad, refs))
     rd = claim_readings(ctx)
-    c7_line = claims_text.c7_calibration_line(rd["C7"], runs.calibration_table(ctx), refs)
+    c7_line = claims_text.c7_calibration_line(
+        rd["C7"], readings.landing_settings(runs.calibration_table(ctx)), refs)
     c6_more = claims_text.c6_wrong_model_sentence(mobility.read(ctx)["verdicts"])
-    return tuple(replace(c, spread=multiverse.spread(rd[c.id], readings.DIMENSIONS[c.id]),
-                         evidence=c.evidence + ([c7_line] if c.id == "C7" else []),
-                         finding=c.finding + (f"; {c6_more}" if c.id == "C6" else ""))
-                 for c in decided)
+    out = []
+    for c in decided:
+        c = replace(c, spread=multiverse.spread(rd[c.id], readings.DIMENSIONS[c.id]))
+        if c.id == "C6":
+            c = replace(c, finding=f"{c.finding}; {c6_more}")
+        if c.id == "C7":
+            c = replace(c, evidence=c.evidence + [c7_line],
+                        values={**c.values, "calibration_line": c7_line})
+        out.append(c)
+    return tuple(out)
 
 
 def canonical_config(ctx: Context, name: str = "fig2"):

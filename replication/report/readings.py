@@ -62,6 +62,19 @@ def bands(claim: str, n_alpha: int = 3) -> list[tuple[float, float, str]]:
             }.get(claim, [(0.0, np.inf, REPRODUCED)])
 
 
+def landing_settings(cal_rows: pd.DataFrame | None) -> dict[str, pd.DataFrame]:
+    """{reading label: the setting's per-seed rows} for each calibration setting whose greedy
+    policy lands on ≥ 95 % of its paths (mean over its seeds): the calibration-point readings
+    of C1 (D39) and C7 (D48)."""
+    if cal_rows is None or not len(cal_rows):
+        return {}
+    agg = calibration.aggregate(cal_rows)
+    return {f"ζ={s.zeta:g}, η={s.eta:g}, q0={s.q0:g}":
+            cal_rows[(cal_rows["zeta"] == s.zeta) & (cal_rows["eta"] == s.eta)
+                     & (cal_rows["q0"] == s.q0)]
+            for _, s in agg[agg["greedy_landing_rate"] >= calibration.MIN_LANDING].iterrows()}
+
+
 def _c1_seed_fracs(paths: list[dict], vic, linger, late, approach) -> np.ndarray:
     out = []
     for r in paths:
@@ -85,16 +98,11 @@ def c1(paths: list[dict], cal_rows: pd.DataFrame | None) -> pd.DataFrame:
                      "approach_m": appr, "calibration": REPORTED, "statistic": frac,
                      "verdict": verdict,
                      "primary": (vic, linger, late, appr) == (15.0, 50, 0.75, 10.0)})
-    if cal_rows is not None and len(cal_rows):
-        agg = calibration.aggregate(cal_rows)
-        for _, s in agg[agg["greedy_landing_rate"] >= calibration.MIN_LANDING].iterrows():
-            sub = cal_rows[(cal_rows["zeta"] == s.zeta) & (cal_rows["eta"] == s.eta)
-                           & (cal_rows["q0"] == s.q0)]
-            verdict, _, frac, _ = claims.c1_from_seeds(sub["behaviour"].to_numpy())
-            rows.append({"vicinity_m": 15.0, "linger_slots": 50, "late_fraction": 0.75,
-                         "approach_m": 10.0,
-                         "calibration": f"ζ={s.zeta:g}, η={s.eta:g}, q0={s.q0:g}",
-                         "statistic": frac, "verdict": verdict, "primary": False})
+    for label, sub in landing_settings(cal_rows).items():
+        verdict, _, frac, _ = claims.c1_from_seeds(sub["behaviour"].to_numpy())
+        rows.append({"vicinity_m": 15.0, "linger_slots": 50, "late_fraction": 0.75,
+                     "approach_m": 10.0, "calibration": label,
+                     "statistic": frac, "verdict": verdict, "primary": False})
     return pd.DataFrame(rows)
 
 
@@ -164,14 +172,10 @@ def c7(table: pd.DataFrame, refs: dict, cal_rows: pd.DataFrame | None = None,
                      "statistic": stat, "verdict": verdict,
                      "primary": (f, m, h) == (claims.FEASIBLE_LANDING, claims_text.C7_MARGINS[0],
                                               "counted")})
-    if cal_rows is not None and len(cal_rows):
-        agg = calibration.aggregate(cal_rows)
-        for _, s in agg[agg["greedy_landing_rate"] >= calibration.MIN_LANDING].iterrows():
-            sub = cal_rows[(cal_rows["zeta"] == s.zeta) & (cal_rows["eta"] == s.eta)
-                           & (cal_rows["q0"] == s.q0)].assign(alpha=cal_alpha)
-            verdict, stat = claims_text.c7_decide(sub, refs["straight_line"])
-            rows.append({"feasible_landing": claims.FEASIBLE_LANDING,
-                         "margin": claims_text.C7_MARGINS[0], "hover": "counted",
-                         "calibration": f"ζ={s.zeta:g}, η={s.eta:g}, q0={s.q0:g}",
-                         "statistic": stat, "verdict": verdict, "primary": False})
+    for label, sub in landing_settings(cal_rows).items():
+        verdict, stat = claims_text.c7_decide(sub.assign(alpha=cal_alpha), refs["straight_line"])
+        rows.append({"feasible_landing": claims.FEASIBLE_LANDING,
+                     "margin": claims_text.C7_MARGINS[0], "hover": "counted",
+                     "calibration": label, "statistic": stat, "verdict": verdict,
+                     "primary": False})
     return pd.DataFrame(rows)

@@ -150,7 +150,7 @@ def test_c7_readings_cover_threshold_margin_hover_and_calibration():
     assert cal_rows["calibration"].tolist() == ["ζ=300, η=3, q0=30"]
     assert cal_rows["verdict"].tolist() == [claims.REPRODUCED]
     assert cal_rows["statistic"].iloc[0] == pytest.approx(0.0002)
-    line = claims_text.c7_calibration_line(r, cal, REFS_D48)
+    line = claims_text.c7_calibration_line(r, readings.landing_settings(cal), REFS_D48)
     assert line.startswith("1 of 1 calibration readings reproduce C7")
     assert "mean slot 25 to 25" in line and "0.0150 above the straight line" in line
 

@@ -112,8 +112,8 @@ def _explain_c3(ctx, claim) -> str:
 
 def _explain_c7(ctx, claim) -> str:
     """Where C7's calibration readings reproduce, what those policies are (D48)."""
-    cal = [e for e in claim.evidence if "calibration readings reproduce C7" in e]
-    return (cal[0][0].upper() + cal[0][1:] + ".") if cal else ""
+    line = claim.values.get("calibration_line", "")
+    return (line[0].upper() + line[1:] + ".") if line else ""
 
 
 def hover_sentence(ctx: Context) -> str:
