@@ -2,7 +2,8 @@
 task per run, writing its MCAP dataset (and, for the canonical run, its ``.rrd``).
 
 Each run of :mod:`replication.experiments` is a ``training.record`` task that writes
-``<data>/runs/<experiment>/<run>.mcap`` with :func:`~replication.io.dataset.write.record_run`.
+``<data>/runs/<experiment>/<run>.mcap`` with :func:`~replication.io.dataset.write.record_run`,
+without checkpoints: a task that did not finish starts over (``force``), so none would be read.
 Footprint: only the canonical run of an experiment stores per-slot arrays (of the episodes its
 experiment's ``canonical_log_steps`` names, and of every evaluation) and a ``.rrd``; the other
 runs store summaries and evaluation scalars. Any episode or evaluation a dataset does not store
@@ -72,7 +73,8 @@ def record(spec: dict, data: str) -> dict:
     cfg, mcap, _ = _paths(spec, data)
     with cpu_of_call() as call:
         out = record_run(cfg, mcap.parent, log_steps=spec["log_steps"],
-                         eval_steps=spec["eval_steps"], force=True, rrd=spec["rrd"])
+                         eval_steps=spec["eval_steps"], force=True, rrd=spec["rrd"],
+                         checkpoints=False)
     record_work(call.kernel_cpu(out["kernel_s"]), slot_transitions(cfg))
     return {k: out[k] for k in RESULT_FIELDS if k in out}
 

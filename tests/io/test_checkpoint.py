@@ -216,3 +216,15 @@ def test_existing_output_not_overwritten_without_force(tmp_path, capsys, small_c
     assert not list(out.glob(".*"))  # no temporary files or partial folders left
     with pytest.raises(OutputExistsError):
         dataset.record_run(cfg, out, rrd=False)
+
+
+def test_run_without_checkpoints_writes_the_same_bytes(tmp_path, reference, short_cfg,
+                                                       monkeypatch):
+    """``checkpoints=False`` (the tasks of ``make figures``): no checkpoint is saved, and the
+    dataset is byte-identical to a run that saves one at every segment end."""
+    from replication.io.dataset import recorder
+    saved = []
+    monkeypatch.setattr(recorder, "save_checkpoint", lambda *a, **k: saved.append(a))
+    dataset.record_run(short_cfg, tmp_path, rrd=False, checkpoints=False)
+    assert saved == []
+    assert sha256(tmp_path / "run.mcap") == reference("short")

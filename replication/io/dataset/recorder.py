@@ -70,8 +70,9 @@ class Recorder:
     """
 
     def __init__(self, cfg: RunConfig, tables: Tables, log_steps: str, stream: TrackedFile,
-                 part: Path, eval_steps: str = "all"):
+                 part: Path, eval_steps: str = "all", checkpoints: bool = True):
         self.cfg, self.tables, self.log_steps, self.eval_steps = cfg, tables, log_steps, eval_steps
+        self.checkpoints = checkpoints  # False: segments end without a checkpoint
         self.keep_every = parse_log_steps(log_steps)
         self.eval_with_steps = parse_eval_steps(eval_steps)
         self.luts = metre_tables(cfg, tables)
@@ -238,8 +239,9 @@ class Recorder:
             "steps": s["steps"].astype(np.int64)})
 
     def _end_segment(self) -> None:
-        """Close the segment: its summary blocks, evaluations, Q snapshot (if due) and the
-        checkpoint of the training state at its end."""
+        """Close the segment: its summary blocks, evaluations, Q snapshot (if due) and (unless
+        the run writes none) the checkpoint of the training state at its end; the MCAP bytes do
+        not depend on whether checkpoints are written."""
         t0 = time.perf_counter()
         state = self.state
         end = state.episode
@@ -274,7 +276,7 @@ class Recorder:
         if self.snap_every and end % self.snap_every == 0 and end < self.total:
             suffix, media, data = qtable_bytes(state.q)
             w.add_attachment(0, end * NS_PER_EPISODE, snapshot_name(end) + suffix, media, data)
-        if end < self.total:
+        if end < self.total and self.checkpoints:
             self.stream.sync()
             save_checkpoint(self.part, {
                 "config": self.cfg.to_dict(), "log_steps": self.log_steps,

@@ -161,7 +161,8 @@ def _recording(final: Path, rrd_path: Path, rrd_every: int | None) -> None:
 def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
                eval_steps: str = "all", force: bool = False, resume: bool = False,
                progress: bool = False,
-               rrd_every: int | None = None, rrd: bool = True) -> dict:
+               rrd_every: int | None = None, rrd: bool = True,
+               checkpoints: bool = True) -> dict:
     """Train one run and write its MCAP dataset ``<out_dir>/<run>.mcap`` (and, with ``rrd``,
     its default Rerun recording ``<run>.rrd``, :mod:`replication.io.rerun.recording`).
 
@@ -173,7 +174,9 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     continues an interrupted run from its last checkpoint (from scratch if there is none), or,
     when only the recording is missing, writes just the recording. The two exclude each other.
     The run holds :class:`replication.io.files.RunLock` throughout. A full disk keeps the last
-    checkpoint.
+    checkpoint. ``checkpoints=False`` writes none (each costs a hash, an ``.npz`` and two fsyncs
+    per segment): for a caller that never resumes and starts over with ``force``, as the tasks
+    of ``make figures`` do; the dataset's bytes are the same either way.
     Returns :func:`replication.learning.train.final_metrics` plus ``steps``, ``wall_s``,
     ``kernel_s``, ``encode_s`` / ``write_s`` (time encoding messages / in MCAP writes), ``path``
     and ``rrd`` (path or None). With ``force``, a stale ``<run>.rrd`` of the replaced run is
@@ -208,7 +211,7 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
         if rrd_path is not None:
             check_writable(rrd_path, force)
         out = _train_and_write(cfg, tables, log_steps, eval_steps, final, part, force, resume,
-                               progress)
+                               progress, checkpoints)
         stale = final.with_suffix(".rrd")
         try:
             if force and rrd_path is None and stale.exists():
@@ -265,10 +268,10 @@ def _finish_recording(cfg, final: Path, rrd_path: Path, rrd_every, t0) -> dict:
 
 
 def _train_and_write(cfg, tables, log_steps, eval_steps, final: Path, part: Path, force: bool,
-                     resume: bool, progress: bool) -> dict:
+                     resume: bool, progress: bool, checkpoints: bool = True) -> dict:
     try:
         return _train_and_write_raw(cfg, tables, log_steps, eval_steps, final, part, force,
-                                    resume, progress)
+                                    resume, progress, checkpoints)
     except UserError:  # OutputExistsError is an OSError too
         raise
     except OSError as exc:  # ENOSPC is DiskFull (a UserError) already
@@ -276,7 +279,8 @@ def _train_and_write(cfg, tables, log_steps, eval_steps, final: Path, part: Path
 
 
 def _train_and_write_raw(cfg, tables, log_steps, eval_steps, final: Path, part: Path,
-                         force: bool, resume: bool, progress: bool) -> dict:
+                         force: bool, resume: bool, progress: bool,
+                         checkpoints: bool = True) -> dict:
     seg = segment_episodes(cfg, tables)
     ck = None
     part_mcap = part / final.name
@@ -297,7 +301,7 @@ def _train_and_write_raw(cfg, tables, log_steps, eval_steps, final: Path, part: 
         info = ck["info"]
         f = open_partial_prefix(part_mcap, info["offset"])
         stream = TrackedFile(f, info["offset"], info["crc"], ck["sha"])
-    rec = Recorder(cfg, tables, log_steps, stream, part, eval_steps)
+    rec = Recorder(cfg, tables, log_steps, stream, part, eval_steps, checkpoints)
     try:
         if ck is None:
             rec.start()
