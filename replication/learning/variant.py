@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from replication.config import RunConfig
@@ -198,22 +199,51 @@ def greedy_policy(q: np.ndarray, variant: Variant, tables: Tables) -> np.ndarray
     """Greedy actions of a trained Q (Eq. (14), ties to the lowest index, D12): (T, U, E) for a
     variant without mask or slack feature; else per slot, (N-1, U, E) int8: the masked argmax, and
     with the slack feature the row of the slot's slack bucket (a function of the slot and the
-    UAV point, so the policy is a time-indexed policy on (slot, UAV, eave))."""
+    UAV point, so the policy is a time-indexed policy on (slot, UAV, eave)). The per-slot case is
+    numpy's ``argmax`` over the allowed actions (masked ones as -inf), in numba
+    (:func:`_slot_argmax`)."""
     if not (variant.mask or variant.slack_levels):
         return np.argmax(q, axis=-1)
-    n = tables.n_slots
-    n_u, n_e = q.shape[1], q.shape[2]
-    out = np.empty((n - 1, n_u, n_e), dtype=np.int8)
+    n, n_u, n_a = tables.n_slots, q.shape[1], q.shape[3]
+    rows = np.empty((n - 1, n_u), np.int64)
+    bits = np.full((n - 1, n_u), (1 << n_a) - 1, np.int64)
     for s in range(n - 1):
         if variant.slack_levels:
-            b = slack_buckets(tables, s, variant.slack_levels)
-            eave = np.where(b[:, None] >= 2, np.arange(n_e)[None, :], 0)
-            qs = q[b[:, None], np.arange(n_u)[:, None], eave]
+            rows[s] = slack_buckets(tables, s, variant.slack_levels)
         else:
-            qs = q[s if q.shape[0] > 1 else 0]
+            rows[s] = s if q.shape[0] > 1 else 0
         if variant.mask:
-            qs = np.where(allowed_actions(tables, s)[:, None, :], qs, -np.inf)
-        out[s] = np.argmax(qs, axis=-1)
+            bits[s] = allowed_actions(tables, s) @ (1 << np.arange(n_a))
+    return _slot_argmax(np.ascontiguousarray(q), rows, bits, bool(variant.slack_levels))
+
+
+@numba.njit(cache=True)
+def _slot_argmax(q, rows, bits, slack):
+    """(N-1, U, E) int8: for each slot s and state (u, e), ``np.argmax`` of Q's row
+    (rows[s, u], u, e) with the actions not set in ``bits[s, u]`` (bit a: action a) as -inf:
+    the first maximum, the first NaN if any, 0 if every value is -inf. ``slack``: rows below 2
+    (slack <= 0) have one eave row, index 0. Where (row, bits) of UAV point u are those of the
+    slot before, so are its actions (copied, not recomputed)."""
+    n_s, n_u = rows.shape
+    n_e, n_a = q.shape[2], q.shape[3]
+    out = np.empty((n_s, n_u, n_e), np.int8)
+    for s in range(n_s):
+        for u in range(n_u):
+            t, b = rows[s, u], bits[s, u]
+            if s > 0 and t == rows[s - 1, u] and b == bits[s - 1, u]:
+                out[s, u, :] = out[s - 1, u, :]
+                continue
+            for e in range(n_e):
+                eq = 0 if slack and t < 2 else e
+                best, arg = -np.inf, 0
+                for a in range(n_a):
+                    v = q[t, u, eq, a] if (b >> a) & 1 else -np.inf
+                    if v != v:  # NaN: numpy's argmax returns the first one
+                        arg = a
+                        break
+                    if v > best:
+                        best, arg = v, a
+                out[s, u, e] = arg
     return out
 
 

@@ -224,3 +224,40 @@ def test_exact_outcome_of_a_known_slack_policy():
     pol = greedy_policy(q, NO_SHIELD, t)
     assert pol.shape == (t.n_slots - 1, t.n_uav, t.n_eave)
     assert (pol[175, t.start] == 2).all() and (pol[174, t.start] == 0).all()
+
+
+def _numpy_greedy_policy(q, variant, tables):
+    """The per-slot greedy policy in numpy: the specification :func:`greedy_policy`'s numba
+    loop must reproduce exactly."""
+    from replication.model.feasibility import allowed_actions, slack_buckets
+    n, n_u, n_e = tables.n_slots, q.shape[1], q.shape[2]
+    out = np.empty((n - 1, n_u, n_e), dtype=np.int8)
+    for s in range(n - 1):
+        if variant.slack_levels:
+            b = slack_buckets(tables, s, variant.slack_levels)
+            eave = np.where(b[:, None] >= 2, np.arange(n_e)[None, :], 0)
+            qs = q[b[:, None], np.arange(n_u)[:, None], eave]
+        else:
+            qs = q[s if q.shape[0] > 1 else 0]
+        if variant.mask:
+            qs = np.where(allowed_actions(tables, s)[:, None, :], qs, -np.inf)
+        out[s] = np.argmax(qs, axis=-1)
+    return out
+
+
+@pytest.mark.parametrize("name", ["solver", "not-terminal", "no-shield",
+                                  "slack-mask-hover-tail"])
+def test_greedy_policy_is_numpys_masked_argmax(name, small_config):
+    """Ties (values drawn from three levels), -inf and NaN entries: the first maximum, the
+    first NaN, 0 when every allowed value is -inf, as numpy's argmax."""
+    variant = STRUCTURES[name]
+    cfg = small_config(10)
+    tables = build_tables(cfg)
+    rng = np.random.default_rng(7)
+    q = rng.integers(0, 3, variant.initial_q(cfg, tables).shape).astype(np.float64)
+    q[rng.random(q.shape) < 0.05] = -np.inf
+    q[rng.random(q.shape) < 0.01] = np.nan
+    q[..., 3, :, :] = -np.inf  # one UAV point where every value is -inf
+    got = greedy_policy(q, variant, tables)
+    assert got.dtype == np.int8
+    np.testing.assert_array_equal(got, _numpy_greedy_policy(q, variant, tables))
