@@ -41,6 +41,7 @@ import numpy as np
 
 from replication.config import RunConfig
 from replication.learning.kernel import Kernels, compiled
+from replication.learning.qrow import visit_dtype
 from replication.learning.train import TrainState, drive, initial_state, paper_learner
 from replication.learning.twin import python_twin
 from replication.learning.variant import NO_SHIELD, SOLVER, Variant
@@ -191,7 +192,7 @@ def time_variant(cfg, tables, variant: Variant, n_episodes: int, repeat: int):
     params = variant.params(cfg, n_episodes)
     structure = variant.structure(params)
     q = np.zeros(variant.initial_q(cfg, tables).shape)
-    nv = np.zeros(q.shape, np.int32)
+    nv = np.zeros(q.shape, visit_dtype(params.alpha_tab))  # as variant_run allocates them
     warm = TrainState(q=q.copy(), rng=np.random.default_rng(0), episode=0, xi=1.0,
                       visits=nv.copy())
     drive(tables, structure, params, warm, 2, chunk_episodes=2)  # compile or load the cache

@@ -13,8 +13,10 @@ reads the model as :class:`replication.model.mdp.Tables`, computes the reward wi
 (:func:`replication.learning.twin.python_twin`) that the equivalence tests run against it.
 ``# Alg. 1, l. n`` marks line n of the paper's Algorithm 1.
 
-Random numbers come only from the ``numpy.random.Generator`` passed in, one uniform double at a
-time (numba and CPython share its bit generator, so both twins draw the same stream):
+Random numbers come only from the ``numpy.random.Generator`` passed in (PCG64), one uniform double
+at a time, :func:`replication.learning.pcg.uniform`: the jitted kernels compute numpy's PCG64 step
+and double inline on the generator's own state, the twin calls ``Generator.random()`` (the
+same stream, which the twin tests check):
 
 * exploration, Eq. (18): one uniform ``x``; if ``x < ξ`` the action is the ``floor(n x / ξ)``-th
   of the n allowed actions (n = 5 without the mask: the paper's ``floor(5 x / ξ)``), else the
@@ -53,7 +55,8 @@ indexes without the negative-index correction, which sat on every step's critica
 eave's move digits are unsigned too (``np.uint64``): ``%`` and ``//`` then need no sign
 correction. With the visit-count step size, the bootstrap of each step prefetches the visit
 counts of the state entered, which the next step's update reads
-(:func:`replication.learning.qrow.prefetch_row`, a hint: no value changes). numba caches each
+(:func:`replication.learning.qrow.prefetch_row`, a hint: no value changes); the counts are
+uint16 where the step-size table allows (:func:`replication.learning.qrow.visit_dtype`). numba caches each
 kernel on disk and checks only this file's timestamp; the kernels also inline helpers of
 :mod:`replication.model` (the reward, the feasibility bits) and of
 :mod:`replication.learning.qrow` (the row statistics, the k-th action, the update), so the
@@ -71,6 +74,7 @@ from typing import Callable, NamedTuple
 import numba
 import numpy as np
 
+from replication.learning.pcg import uniform
 from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row, q_update,
                                        row_stats)
 from replication.model.feasibility import action_bits, slack_bucket
@@ -162,8 +166,8 @@ class Kernels(NamedTuple):
 def _inlined_source_digest() -> str:
     """Digest of the source files of the helpers the kernels inline from other modules."""
     h = hashlib.sha256()
-    for path in dict.fromkeys(inspect.getsourcefile(fn.py_func)
-                              for fn in (reward, action_bits, slack_bucket, row_stats)):
+    for path in dict.fromkeys(inspect.getsourcefile(getattr(fn, "py_func", fn))
+                              for fn in (reward, action_bits, slack_bucket, row_stats, uniform)):
         with open(path, "rb") as f:
             h.update(f.read())
     return h.hexdigest()[:10]
@@ -219,7 +223,7 @@ def _make_train(st: Structure):
             for s in range(n_slots - 1):  # Alg. 1, l. 4 (N - 1 decisions, D6)
                 if walk <= 1:
                     if left_d == 0:  # D13: ten eave moves per uniform draw
-                        digits = np.uint64(min(int(rng.random() * EAVE_BASE_POW),
+                        digits = np.uint64(min(int(uniform(rng) * EAVE_BASE_POW),
                                                EAVE_BASE_POW - 1))
                         left_d = EAVE_DIGITS
                     move = digits % _MOVES
@@ -227,14 +231,14 @@ def _make_train(st: Structure):
                     left_d -= 1
                     if walk == 1:  # the second eave's move (D36)
                         if left_d == 0:
-                            digits = np.uint64(min(int(rng.random() * EAVE_BASE_POW),
+                            digits = np.uint64(min(int(uniform(rng) * EAVE_BASE_POW),
                                                    EAVE_BASE_POW - 1))
                             left_d = EAVE_DIGITS
                         move = move * _MOVES + digits % _MOVES
                         digits //= _MOVES
                         left_d -= 1
                 else:  # D36: invert the model's cumulative move probabilities
-                    xe = rng.random()
+                    xe = uniform(rng)
                     row = u if walk == 3 else 0
                     move = np.uint64(0)
                     while xe >= cum[row, e, move]:
@@ -251,7 +255,7 @@ def _make_train(st: Structure):
                         tq = slack_bucket(steps, u, left + 1, levels)
                         eq = e if tq >= 2 else np.uint32(0)
                     b = action_bits(steps, bits, u, left) if use_mask else ALL_ACTIONS
-                    x = rng.random()  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
+                    x = uniform(rng)  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
                     if x < xi:
                         a = (nth_action(b, x / xi) if use_mask
                              else min(int(x / xi * N_ACTIONS), N_ACTIONS - 1))
@@ -259,7 +263,7 @@ def _make_train(st: Structure):
                         if not cached:
                             c_best, c_arg, c_count, c_ties = row_stats(Q, tq, u, eq, b)
                         # D12: one more uniform picks among tied greedy actions
-                        a = c_arg if c_count == 1 else nth_action(c_ties, rng.random())
+                        a = c_arg if c_count == 1 else nth_action(c_ties, uniform(rng))
                     un = np.uint32(uav_next[u, a])  # Alg. 1, l. 6: next state, reward (17)
                     en = np.uint32(eave_next[e, move])
                     r, landed = reward(secrecy, r_d, d_l, landing, n_slots, w, terms, gamma, u,

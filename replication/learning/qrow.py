@@ -95,6 +95,14 @@ def q_update(Q, NV, t, u, e, a, target, alpha, alpha_tab, alpha_mode):
     Q[t, u, e, a] += al * (target - Q[t, u, e, a])
 
 
+def visit_dtype(alpha_tab: np.ndarray) -> np.dtype:
+    """The dtype of the visit counts ``NV`` for the step-size table ``alpha_tab``: counts stop at
+    its last index (:func:`q_update`), so uint16 holds them when that is at most 65,535 (half
+    the bytes of int32: fewer cache misses on the row the next update reads), else int32."""
+    return np.dtype(np.uint16 if alpha_tab.shape[0] - 1 <= np.iinfo(np.uint16).max
+                    else np.int32)
+
+
 def prefetch_row(arr, t, u, e):
     """Hint that row (t, u, e) of ``arr`` is read soon (nothing else; in CPython, nothing at
     all: the jitted code prefetches its cache lines, :func:`_prefetch_row`)."""

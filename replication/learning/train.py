@@ -30,6 +30,8 @@ from tqdm import tqdm
 from replication.config import RunConfig
 from replication.learning.kernel import (Episodes, Kernels, Params, Rollouts, Structure, compiled,
                                          eave_walk)
+from replication.learning.pcg import check_generator
+from replication.learning.qrow import visit_dtype
 from replication.learning.variant import PAPER, Variant
 from replication.model.mdp import N_ACTIONS, Tables, build_tables, sample_eave_paths
 
@@ -145,9 +147,10 @@ def drive(tables: Tables, structure: Structure, params: Params, state: TrainStat
     ``on_chunk(chunk, state)`` follows each chunk (its arrays are reused by the next one) and
     ``on_stop(episode)`` each stop reached. ``kernels`` replaces the compiled ones (the
     pure-Python twin, :func:`replication.learning.twin.python_twin`). Chunking changes no
-    episode.
+    episode. The generator ``state.rng`` must be PCG64 (:func:`check_generator`).
     """
     structure = structure._replace(eave_walk=eave_walk(tables))  # the model's walk (D36)
+    check_generator(state.rng)
     train_fn = (kernels or compiled(structure)).train
     visits = state.visits if state.visits is not None else np.zeros((1, 1, 1, 1), np.int32)
     pending = sorted(s for s in set(stops) if s > state.episode)
@@ -299,7 +302,8 @@ def variant_run(cfg: RunConfig, variant: Variant, episodes: int, seed: int,
     tables = tables or build_tables(cfg)
     params = variant.params(cfg, episodes)
     q = variant.initial_q(cfg, tables)
-    visits = np.zeros(q.shape if variant.alpha_mode == 1 else (1, 1, 1, 1), np.int32)
+    visits = np.zeros(q.shape if variant.alpha_mode == 1 else (1, 1, 1, 1),
+                      visit_dtype(params.alpha_tab))
     rng = seed_streams(cfg.replace(experiment={"seed": int(seed)}))[0]
     state = TrainState(q=q, rng=rng, episode=0, xi=cfg.learning.xi0, visits=visits)
     with tqdm(total=episodes, unit="ep", unit_scale=True, leave=False,

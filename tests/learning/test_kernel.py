@@ -619,18 +619,20 @@ def test_rollout_buffers_consistent(small_cfg):
 
 def test_kernel_names_carry_the_digest_of_the_inlined_model_source():
     """numba checks only kernel.py's timestamp for its cache: the kernels' names include the
-    digest of model/mdp.py, model/feasibility.py and learning/qrow.py (whose helpers they
-    inline), so an edit of those files compiles new kernels instead of loading stale ones."""
+    digest of model/mdp.py, model/feasibility.py, learning/qrow.py and learning/pcg.py (whose
+    helpers they inline), so an edit of those files compiles new kernels instead of loading
+    stale ones."""
     import hashlib
     from pathlib import Path
 
+    import replication.learning.pcg as pcg
     import replication.learning.qrow as qrow
     import replication.model.feasibility as feas
     import replication.model.mdp as mdp_mod
     from replication.learning import kernel as kern
 
     h = hashlib.sha256()
-    for mod in (mdp_mod, feas, qrow):
+    for mod in (mdp_mod, feas, qrow, pcg):
         h.update(Path(mod.__file__).read_bytes())
     assert kern._INLINED == h.hexdigest()[:10]
     st = PAPER.structure(PAPER.params(RunConfig(), 10))

@@ -12,6 +12,7 @@ import pytest
 from replication.config import RunConfig
 from replication.errors import ConfigError
 from replication.learning.kernel import Kernels, compiled
+from replication.learning.qrow import visit_dtype
 from replication.learning.train import (EpisodeChunk, TrainState, drive, rollout, seed_streams,
                                         train, train_variant, variant_run)
 from replication.learning.twin import python_twin
@@ -37,8 +38,9 @@ STRUCTURES = {
 }
 
 
-def run(variant, cfg, n, record, python=False):
-    """n episodes of ``variant`` on cfg's tables in one chunk: (state, chunk)."""
+def run(variant, cfg, n, record, python=False, visits=np.int32):
+    """n episodes of ``variant`` on cfg's tables in one chunk, visit counts of dtype ``visits``:
+    (state, chunk)."""
     tables = build_tables(cfg)
     params = variant.params(cfg, n)
     st = variant.structure(params, record)
@@ -46,7 +48,7 @@ def run(variant, cfg, n, record, python=False):
     kernels = Kernels(python_twin(k.train), python_twin(k.rollouts)) if python else None
     q = variant.initial_q(cfg, tables)
     state = TrainState(q=q, rng=seed_streams(cfg)[0], episode=0, xi=cfg.learning.xi0,
-                       visits=np.zeros(q.shape, np.int32))
+                       visits=np.zeros(q.shape, visits))
     got = []
     drive(tables, st, params, state, n, chunk_episodes=n, kernels=kernels,
           on_chunk=lambda chunk, _: got.append(chunk))
@@ -85,6 +87,21 @@ def test_kernel_equals_python_twin(name, record, small_config):
     assert_same_run(jit, py)
     q0 = cfg.learning.q0 if variant.q0 is None else variant.q0
     assert np.any(jit[0].q != q0) and jit[1].n_decisions.sum() > 0  # the case did something
+
+
+@pytest.mark.parametrize("name", ["solver", "no-shield"])
+def test_visit_count_dtype_changes_no_value(name, small_config):
+    """uint16 visit counts (:func:`replication.learning.qrow.visit_dtype` of the step-size
+    table) give the run of int32 ones, counts included."""
+    cfg = small_config(300, experiment={"seed": 8})
+    variant = STRUCTURES[name]
+    dtype = visit_dtype(variant.params(cfg, 300).alpha_tab)
+    assert dtype == np.uint16
+    narrow, wide = run(variant, cfg, 300, False, visits=dtype), run(variant, cfg, 300, False)
+    assert narrow[0].visits.max() > 1
+    np.testing.assert_array_equal(narrow[0].visits, wide[0].visits)
+    narrow[0].visits = wide[0].visits
+    assert_same_run(narrow, wide)
 
 
 @pytest.mark.parametrize("name", list(STRUCTURES))
