@@ -53,10 +53,12 @@ not learn).
 Point indices are unsigned inside the kernels (``np.uint32`` of the int32 tables): numba then
 indexes without the negative-index correction, which sat on every step's critical path. The
 eave's move digits are unsigned too (``np.uint64``): ``%`` and ``//`` then need no sign
-correction. With the visit-count step size, the bootstrap of each step prefetches the visit
-counts of the state entered, which the next step's update reads
-(:func:`replication.learning.qrow.prefetch_row`, a hint: no value changes); the counts are
-uint16 where the step-size table allows (:func:`replication.learning.qrow.visit_dtype`). numba caches each
+correction. The training kernel reads and updates Q and the visit counts through flat views, a
+row by its unsigned offset (:func:`replication.learning.qrow.row_start`). With the visit-count
+step size, the bootstrap of each step prefetches the visit counts of the state entered, which
+the next step's update reads (:func:`replication.learning.qrow.prefetch_row`, a hint: no value
+changes); the counts are uint16 where the step-size table allows
+(:func:`replication.learning.qrow.visit_dtype`). numba caches each
 kernel on disk and checks only this file's timestamp; the kernels also inline helpers of
 :mod:`replication.model` (the reward, the feasibility bits) and of
 :mod:`replication.learning.qrow` (the row statistics, the k-th action, the update), so the
@@ -76,7 +78,7 @@ import numpy as np
 
 from replication.learning.pcg import uniform
 from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row, q_update,
-                                       row_stats)
+                                       row_start, row_stats, row_stats_at)
 from replication.model.feasibility import action_bits, slack_bucket
 from replication.model.mdp import N_ACTIONS, Reward, Terms, reward
 
@@ -200,13 +202,17 @@ def _make_train(st: Structure):
 
     def train(Q, NV, tables, par, rng, xi, n_episodes, out):
         """Alg. 1: ``n_episodes`` episodes for the choices ``st``; returns ξ after the last
-        decay. Q (T, U, E, 5) and NV (visit counts, used by step-size mode 1) change in place;
+        decay. Q (T, U, E, 5) and NV (visit counts of Q's shape, used by step-size mode 1; C
+        order, as the flat views need) change in place;
         outputs go to rows 0..n_episodes-1 of the :class:`Episodes` ``out``."""
         uav_next, uav_off, eave_next = tables.uav_next, tables.uav_off, tables.eave_next
         secrecy, r_d, d_l, cum = tables.secrecy, tables.r_d, tables.d_l, tables.eave_cum
         steps, bits, landing, n_slots = (tables.steps_to_landing, tables.allowed_bits,
                                          tables.landing, tables.n_slots)
         w, gamma, alpha, alpha_tab = par.reward, par.gamma, par.alpha, par.alpha_tab
+        Qf, NVf = Q.reshape(Q.size), NV.reshape(NV.size)  # flat views (C order): rows by offset
+        line = np.uint64(Q.shape[2] * N_ACTIONS)  # the stride of u; of t:
+        plane = np.uint64(Q.shape[1]) * line
         for ep in range(n_episodes):  # Alg. 1, l. 2
             u, e = np.uint32(tables.start), np.uint32(tables.eave_start)  # Alg. 1, l. 3
             sr = secrecy[u, e]
@@ -216,7 +222,7 @@ def _make_train(st: Structure):
             # row statistics of the state just entered, computed for the bootstrap; the next
             # greedy decision reuses them unless the update changed that very row
             cached, c_best, c_arg, c_count, c_ties = False, 0.0, 0, 0, 0
-            tail, tail_target, disc = (0, np.uint32(0), np.uint32(0), 0), 0.0, 1.0  # mode 1
+            tail, tail_target, disc = np.uint64(0), 0.0, 1.0  # mode 1: offset, target
             if record:
                 out.uav[ep, 0], out.eave[ep, 0], out.reward[ep, 0] = u, e, 0.0
                 out.secrecy_rate[ep, 0], out.action[ep, n_slots - 1] = sr, -1
@@ -255,19 +261,21 @@ def _make_train(st: Structure):
                         tq = slack_bucket(steps, u, left + 1, levels)
                         eq = e if tq >= 2 else np.uint32(0)
                     b = action_bits(steps, bits, u, left) if use_mask else ALL_ACTIONS
+                    r_q = row_start(tq, u, eq, plane, line)
                     x = uniform(rng)  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
                     if x < xi:
                         a = (nth_action(b, x / xi) if use_mask
                              else min(int(x / xi * N_ACTIONS), N_ACTIONS - 1))
                     else:
                         if not cached:
-                            c_best, c_arg, c_count, c_ties = row_stats(Q, tq, u, eq, b)
+                            c_best, c_arg, c_count, c_ties = row_stats_at(Qf, r_q, b)
                         # D12: one more uniform picks among tied greedy actions
                         a = c_arg if c_count == 1 else nth_action(c_ties, uniform(rng))
-                    un = np.uint32(uav_next[u, a])  # Alg. 1, l. 6: next state, reward (17)
+                    ia = np.uint64(a)  # unsigned: no negative-index correction
+                    un = np.uint32(uav_next[u, ia])  # Alg. 1, l. 6: next state, reward (17)
                     en = np.uint32(eave_next[e, move])
                     r, landed = reward(secrecy, r_d, d_l, landing, n_slots, w, terms, gamma, u,
-                                       un, en, uav_off[u, a], s)
+                                       un, en, uav_off[u, ia], s)
                     cached = False
                     if deadline == 1 and not landed and steps[un] > left:
                         r -= par.penalty  # slack < 0: (9b) is lost, the episode ends
@@ -276,7 +284,7 @@ def _make_train(st: Structure):
                         r -= par.penalty  # (9b) missed at slot N
                     landing_slot = s + 2 if landed else 0  # D7: then s_L, no bootstrap
                     if landed and landing_mode == 1:
-                        tail, tail_target, disc = (tq, u, eq, a), r, 1.0
+                        tail, tail_target, disc = r_q + ia, r, 1.0
                     else:
                         target = r
                         if not (landed or failed) and (s < n_slots - 2 or end_boot):  # D11
@@ -290,15 +298,16 @@ def _make_train(st: Structure):
                             if use_mask:
                                 bn = (action_bits(steps, bits, un, left - 1) if mask_boot
                                       else bits[un, 0])
+                            r_n = row_start(tn, un, enq, plane, line)
                             if alpha_mode == 1:  # the next update's visit count
-                                prefetch_row(NV, tn, un, enq)
-                            c_best, c_arg, c_count, c_ties = row_stats(Q, tn, un, enq, bn)
+                                prefetch_row(NVf, r_n)
+                            c_best, c_arg, c_count, c_ties = row_stats_at(Qf, r_n, bn)
                             target = r + gamma * c_best
                             # with the deadline-free bootstrap the row is also the masked
                             # decision row whenever the deadline does not bind next slot
                             cached = (tn != tq or un != u or enq != eq) and (
                                 mask_boot == use_mask or steps[un] + 2 - left <= 0)
-                        q_update(Q, NV, tq, u, eq, a, target, alpha, alpha_tab,
+                        q_update(Qf, NVf, r_q + ia, target, alpha, alpha_tab,
                                  alpha_mode)  # Alg. 1, l. 7: Eq. (15)
                     ret += r
                     n_dec += 1
@@ -309,8 +318,7 @@ def _make_train(st: Structure):
                     out.uav[ep, s + 1], out.eave[ep, s + 1], out.action[ep, s] = u, e, a
                     out.reward[ep, s + 1], out.secrecy_rate[ep, s + 1] = r, sr
             if landed and landing_mode == 1:
-                q_update(Q, NV, tail[0], tail[1], tail[2], tail[3], tail_target, alpha,
-                         alpha_tab, alpha_mode)
+                q_update(Qf, NVf, tail, tail_target, alpha, alpha_tab, alpha_mode)
             out.xi[ep], out.episode_return[ep], out.avg_secrecy_rate[ep] = (
                 xi, ret, sec_sum / n_slots)  # Eq. (8)
             out.landed[ep] = landed if terms.terminal else u == landing

@@ -5,8 +5,11 @@ update of Eq. (15), and a prefetch hint for a row read soon (CPython: a no-op, s
 pure-Python twin runs the same code).
 
 Action sets are bits (bit a = action a; :data:`ALL_ACTIONS` without the mask). The helpers take
-(Q, t, u, e) and index scalars: slicing Q[t, u, e] would create an array view, whose reference
-counting costs more than the rest of a step.
+Q and index scalars, never a slice Q[t, u, e] (an array view, whose reference counting costs more
+than the rest of a step). The training kernel addresses rows by their unsigned offset in the
+flat (C-order) Q, :func:`row_start`: the update of a row then reuses the offset the previous
+step's bootstrap computed, the visit counts (of Q's shape) share it, and no index waits for three
+dependent multiplications by the array's runtime shape.
 """
 
 from __future__ import annotations
@@ -39,20 +42,37 @@ def _set_bits_tables() -> tuple[np.ndarray, np.ndarray]:
 
 
 COUNT, NTH = _set_bits_tables()
+#: the offsets of the five actions in a row, unsigned (uint64 + int64 is float64 in numba)
+_OFF = tuple(np.uint64(a) for a in range(N_ACTIONS))
 
 
 @numba.njit(inline="always", **JIT)
 def row_stats(Q, t, u, e, b):
     """(max, first argmax, number of maxima, the maxima as bits) of row (t, u, e) over the
     actions set in the bits ``b`` (:data:`ALL_ACTIONS`: all five; a constant, the selects then
-    vanish): the bootstrap term of Eq. (15) and the greedy choice of Eq. (14). Branch-free
-    selects (data-dependent branches mispredict on learned Q values); the five actions
-    unrolled."""
-    q0 = Q[t, u, e, 0]
-    q1 = Q[t, u, e, 1]
-    q2 = Q[t, u, e, 2]
-    q3 = Q[t, u, e, 3]
-    q4 = Q[t, u, e, 4]
+    vanish): the bootstrap term of Eq. (15) and the greedy choice of Eq. (14)
+    (:func:`_stats`)."""
+    return _stats(Q[t, u, e, 0], Q[t, u, e, 1], Q[t, u, e, 2], Q[t, u, e, 3], Q[t, u, e, 4], b)
+
+
+@numba.njit(inline="always", **JIT)
+def row_stats_at(Qf, r, b):
+    """:func:`row_stats` of the row that starts at offset ``r`` of the flat (C-order) Q."""
+    return _stats(Qf[r], Qf[r + _OFF[1]], Qf[r + _OFF[2]], Qf[r + _OFF[3]], Qf[r + _OFF[4]], b)
+
+
+@numba.njit(inline="always", **JIT)
+def row_start(t, u, e, plane, line):
+    """Offset (unsigned) in the flat Q (T, U, E, 5) of row (t, u, e): ``plane`` = U E 5 and
+    ``line`` = E 5 (``np.uint64``). The slot or slack term is added last: the UAV and eave
+    terms do not wait for it."""
+    return (np.uint64(u) * line + np.uint64(e) * np.uint64(N_ACTIONS)) + np.uint64(t) * plane
+
+
+@numba.njit(inline="always", **JIT)
+def _stats(q0, q1, q2, q3, q4, b):
+    """The row statistics of five Q values: branch-free selects (data-dependent branches
+    mispredict on learned Q values)."""
     q0 = q0 if b & 1 else -np.inf
     q1 = q1 if b & 2 else -np.inf
     q2 = q2 if b & 4 else -np.inf
@@ -83,16 +103,17 @@ def nth_action(actions, frac):
 
 
 @numba.njit(inline="always", **JIT)
-def q_update(Q, NV, t, u, e, a, target, alpha, alpha_tab, alpha_mode):
-    """Eq. (15): Q(s, a) += α (target - Q(s, a)), α constant or by visit count (``NV`` counts
-    the visits, ``alpha_tab`` holds α by count: ``Variant.params``)."""
+def q_update(Qf, NVf, i, target, alpha, alpha_tab, alpha_mode):
+    """Eq. (15): Q(s, a) += α (target - Q(s, a)) at offset ``i`` of the flat Q, α constant or by
+    visit count (the flat ``NVf``, of Q's shape, counts the visits, ``alpha_tab`` holds α by
+    count: ``Variant.params``)."""
     if alpha_mode == 1:
-        nv = min(NV[t, u, e, a] + 1, alpha_tab.shape[0] - 1)
-        NV[t, u, e, a] = nv
+        nv = min(NVf[i] + 1, alpha_tab.shape[0] - 1)
+        NVf[i] = nv
         al = alpha_tab[nv]
     else:
         al = alpha
-    Q[t, u, e, a] += al * (target - Q[t, u, e, a])
+    Qf[i] += al * (target - Qf[i])
 
 
 def visit_dtype(alpha_tab: np.ndarray) -> np.dtype:
@@ -103,41 +124,37 @@ def visit_dtype(alpha_tab: np.ndarray) -> np.dtype:
                     else np.int32)
 
 
-def prefetch_row(arr, t, u, e):
-    """Hint that row (t, u, e) of ``arr`` is read soon (nothing else; in CPython, nothing at
-    all: the jitted code prefetches its cache lines, :func:`_prefetch_row`)."""
+def prefetch_row(arr, r):
+    """Hint that the row at offset ``r`` of the flat ``arr`` (its five elements) is read soon
+    (nothing else; in CPython, nothing at all: the jitted code prefetches its cache lines,
+    :func:`_prefetch`)."""
 
 
 @intrinsic
-def _prefetch_row(typingctx, arr, t, u, e):
-    """``llvm.prefetch`` (read, high locality, data) of the first and the last element of row
-    (t, u, e) of the C-contiguous 4-d ``arr``: the row may straddle two cache lines."""
-    if not (isinstance(arr, types.Array) and arr.ndim == 4):
+def _prefetch(typingctx, arr, i):
+    """``llvm.prefetch`` (read, high locality, data) of element i of the 1-d ``arr``."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 1):
         return None
 
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
         ary = context.make_array(aryty)(context, builder, args[0])
-        head = [context.cast(builder, v, ty, types.intp)
-                for v, ty in zip(args[1:], signature.args[1:])]
+        index = context.cast(builder, args[1], signature.args[1], types.intp)
         i8p = ir.IntType(8).as_pointer()
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
         fn = cgutils.get_or_insert_function(builder.module, fnty,
                                             "llvm.prefetch." + i8p.intrinsic_name)
-        last = builder.sub(cgutils.unpack_tuple(builder, ary.shape)[3],
-                           context.get_constant(types.intp, 1))
-        for k in (context.get_constant(types.intp, 0), last):
-            ptr = cgutils.get_item_pointer(context, builder, aryty, ary, head + [k],
-                                           wraparound=False)
-            builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [index], wraparound=False)
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
         return context.get_dummy_value()
 
-    return types.void(arr, t, u, e), codegen
+    return types.void(arr, i), codegen
 
 
 @overload(prefetch_row, inline="always")
-def _prefetch_row_jit(arr, t, u, e):
-    def impl(arr, t, u, e):
-        _prefetch_row(arr, t, u, e)
+def _prefetch_row_jit(arr, r):
+    def impl(arr, r):  # the first and the last element: the row may straddle two cache lines
+        _prefetch(arr, r)
+        _prefetch(arr, r + _OFF[N_ACTIONS - 1])
     return impl

@@ -153,6 +153,8 @@ def drive(tables: Tables, structure: Structure, params: Params, state: TrainStat
     check_generator(state.rng)
     train_fn = (kernels or compiled(structure)).train
     visits = state.visits if state.visits is not None else np.zeros((1, 1, 1, 1), np.int32)
+    if not (state.q.flags.c_contiguous and visits.flags.c_contiguous):
+        raise ValueError("Q and the visit counts must be C-contiguous (the kernels' flat views)")
     pending = sorted(s for s in set(stops) if s > state.episode)
     buf = EpisodeChunk.allocate(max(1, min(chunk_episodes, until - state.episode)),
                                 tables.n_slots, structure.record)

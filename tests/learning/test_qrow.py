@@ -49,12 +49,25 @@ def test_prefetch_row_is_only_a_hint():
     import numba
 
     @numba.njit
-    def touch(a, t, u, e):
-        qrow.prefetch_row(a, t, u, e)
-        return a[t, u, e, 4]
+    def touch(a, r):
+        qrow.prefetch_row(a, r)
+        return a[r + np.uint64(4)]
 
-    a = np.arange(2 * 3 * 4 * 5, dtype=np.int32).reshape(2, 3, 4, 5)
+    a = np.arange(2 * 3 * 4 * 5, dtype=np.int32)
     before = a.copy()
-    assert qrow.prefetch_row(a, 1, np.uint32(2), np.uint32(3)) is None
-    assert touch(a, 1, np.uint32(2), np.uint32(3)) == a[1, 2, 3, 4]
+    r = qrow.row_start.py_func(1, np.uint32(2), np.uint32(3), np.uint64(60), np.uint64(20))
+    assert r == np.ravel_multi_index((1, 2, 3, 0), (2, 3, 4, 5)) and r.dtype == np.uint64
+    assert qrow.row_start(1, np.uint32(2), np.uint32(3), np.uint64(60), np.uint64(20)) == r
+    assert qrow.prefetch_row(a, r) is None
+    assert touch(a, r) == a[r + np.uint64(4)] == 119
     np.testing.assert_array_equal(a, before)
+
+
+@pytest.mark.parametrize("fn", [qrow.row_stats_at, qrow.row_stats_at.py_func],
+                         ids=["jit", "python"])
+def test_row_stats_at_an_offset_is_row_stats(fn):
+    q = np.zeros((2, 3, 4, 5))
+    q[1, 2, 3] = [3.0, 7.0, 7.0, 1.0, 9.0]
+    r = qrow.row_start.py_func(1, np.uint32(2), np.uint32(3), np.uint64(60), np.uint64(20))
+    for b in (qrow.ALL_ACTIONS, 0b01111, 0b01001):
+        assert fn(q.reshape(q.size), r, b) == qrow.row_stats.py_func(q, 1, 2, 3, b)
