@@ -216,6 +216,11 @@ def _make_train(st: Structure):
         for ep in range(n_episodes):  # Alg. 1, l. 2
             u, e = np.uint32(tables.start), np.uint32(tables.eave_start)  # Alg. 1, l. 3
             sr = secrecy[u, e]
+            # the Q row of the first decision; every later decision's row is the one the
+            # previous step bootstrapped from (r_n)
+            t0 = slack_bucket(steps, u, n_slots - 1, levels) if levels else 0
+            r_q = r_n = row_start(t0, u, e if t0 >= 2 or not levels else np.uint32(0), plane,
+                                  line)
             sec_sum, ret, landed, landing_slot, n_dec, left_d = sr, 0.0, False, 0, 0, 0
             digits, move = np.uint64(0), np.uint64(0)
             failed = False  # deadline 1: the landing point went out of reach, the episode ended
@@ -256,12 +261,8 @@ def _make_train(st: Structure):
                         disc *= gamma
                         tail_target += disc * w.w_sec * secrecy[u, e]
                 else:
-                    tq, left, eq = (s if time_aware else 0), n_slots - 2 - s, e
-                    if levels:  # the slack bucket is the row; slack <= 0 has one eave row
-                        tq = slack_bucket(steps, u, left + 1, levels)
-                        eq = e if tq >= 2 else np.uint32(0)
+                    left = n_slots - 2 - s
                     b = action_bits(steps, bits, u, left) if use_mask else ALL_ACTIONS
-                    r_q = row_start(tq, u, eq, plane, line)
                     x = uniform(rng)  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
                     if x < xi:
                         a = (nth_action(b, x / xi) if use_mask
@@ -291,7 +292,7 @@ def _make_train(st: Structure):
                             # without mask_boot the bootstrap still skips off-plane moves: the
                             # deadline part of the mask is dropped (column 0 of the bits)
                             tn, enq = (s + 1 if time_aware else 0), en
-                            if levels:
+                            if levels:  # the slack bucket is the row; slack <= 0: one eave
                                 tn = slack_bucket(steps, un, left, levels)
                                 enq = en if tn >= 2 else np.uint32(0)
                             bn = ALL_ACTIONS
@@ -305,13 +306,13 @@ def _make_train(st: Structure):
                             target = r + gamma * c_best
                             # with the deadline-free bootstrap the row is also the masked
                             # decision row whenever the deadline does not bind next slot
-                            cached = (tn != tq or un != u or enq != eq) and (
+                            cached = r_n != r_q and (
                                 mask_boot == use_mask or steps[un] + 2 - left <= 0)
                         q_update(Qf, NVf, r_q + ia, target, alpha, alpha_tab,
                                  alpha_mode)  # Alg. 1, l. 7: Eq. (15)
                     ret += r
                     n_dec += 1
-                    u, e = un, en  # Alg. 1, l. 8
+                    u, e, r_q = un, en, r_n  # Alg. 1, l. 8
                 sr = secrecy[u, e]
                 sec_sum += sr
                 if record:
