@@ -53,16 +53,18 @@ not learn).
 Point indices are unsigned inside the kernels (``np.uint32`` of the int32 tables): numba then
 indexes without the negative-index correction, which sat on every step's critical path. The
 eave's move digits are unsigned too (``np.uint64``): ``%`` and ``//`` then need no sign
-correction. The training kernel reads and updates Q and the visit counts through flat views, a
-row by its unsigned offset (:func:`replication.learning.qrow.row_start`). With the visit-count
-step size, the bootstrap of each step prefetches the visit counts of the state entered, which
-the next step's update reads (:func:`replication.learning.qrow.prefetch_row`, a hint: no value
-changes); the counts are uint16 where the step-size table allows
-(:func:`replication.learning.qrow.visit_dtype`). numba caches each
-kernel on disk and checks only this file's timestamp; the kernels also inline helpers of
-:mod:`replication.model` (the reward, the feasibility bits) and of
-:mod:`replication.learning.qrow` (the row statistics, the k-th action, the update), so the
-digest of those modules' source is part of every kernel's name (:func:`_tag`): editing them
+correction. The training kernel reads and updates Q and the visit counts (uint16 where the
+step-size table allows, :func:`replication.learning.qrow.visit_dtype`) through flat views, a row
+by its unsigned offset (:func:`replication.learning.qrow.row_start`). With the visit-count step
+size, the bootstrap of each step prefetches the visit counts of the state entered, which the
+next step's update reads (:func:`replication.learning.qrow.prefetch_row`, a hint: no value
+changes); with the slot index in the state and the paper's walk, also the Q rows of the five
+states the next bootstrap may read (the eave's next move is the next digit:
+:func:`replication.learning.qrow.prefetch_successors`). numba caches each kernel on disk and
+checks only this file's timestamp; the kernels also inline helpers of :mod:`replication.model`
+(the reward, the feasibility bits) and of :mod:`replication.learning.qrow` and
+:mod:`replication.learning.pcg` (the row statistics, the k-th action, the update, the draw), so
+the digest of those modules' source is part of every kernel's name (:func:`_tag`): editing them
 compiles anew instead of running a stale cached kernel.
 """
 
@@ -77,8 +79,9 @@ import numba
 import numpy as np
 
 from replication.learning.pcg import uniform
-from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row, q_update,
-                                       row_start, row_stats, row_stats_at)
+from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row,
+                                       prefetch_successors, q_update, row_start, row_stats,
+                                       row_stats_at)
 from replication.model.feasibility import action_bits, slack_bucket
 from replication.model.mdp import N_ACTIONS, Reward, Terms, reward
 
@@ -199,6 +202,8 @@ def _make_train(st: Structure):
     walk = st.eave_walk
     end_boot = st.end_bootstrap and not time_aware and not mask_boot
     levels, deadline = st.slack_levels, st.deadline
+    # a Q plane per slot waits on main memory: prefetch the rows the next bootstrap may read
+    ahead = walk == 0 and time_aware and not levels
 
     def train(Q, NV, tables, par, rng, xi, n_episodes, out):
         """Alg. 1: ``n_episodes`` episodes for the choices ``st``; returns ξ after the last
@@ -211,8 +216,7 @@ def _make_train(st: Structure):
                                          tables.landing, tables.n_slots)
         w, gamma, alpha, alpha_tab = par.reward, par.gamma, par.alpha, par.alpha_tab
         Qf, NVf = Q.reshape(Q.size), NV.reshape(NV.size)  # flat views (C order): rows by offset
-        line = np.uint64(Q.shape[2] * N_ACTIONS)  # the stride of u; of t:
-        plane = np.uint64(Q.shape[1]) * line
+        line, plane = np.uint64(Q.shape[2] * N_ACTIONS), np.uint64(Q.size // Q.shape[0])  # u, t
         for ep in range(n_episodes):  # Alg. 1, l. 2
             u, e = np.uint32(tables.start), np.uint32(tables.eave_start)  # Alg. 1, l. 3
             sr = secrecy[u, e]
@@ -302,6 +306,10 @@ def _make_train(st: Structure):
                             r_n = row_start(tn, un, enq, plane, line)
                             if alpha_mode == 1:  # the next update's visit count
                                 prefetch_row(NVf, r_n)
+                            if ahead and left_d > 0 and left > 1:  # the next bootstrap's row
+                                prefetch_successors(Qf, uav_next, un,
+                                                    np.uint32(eave_next[en, digits % _MOVES]),
+                                                    tn + 1, plane, line)
                             c_best, c_arg, c_count, c_ties = row_stats_at(Qf, r_n, bn)
                             target = r + gamma * c_best
                             # with the deadline-free bootstrap the row is also the masked

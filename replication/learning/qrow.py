@@ -1,8 +1,8 @@
 """The per-step helpers that the Q-learning kernels of :mod:`replication.learning.kernel` inline:
 the statistics of one Q row (the bootstrap max of Eq. (15), the greedy choice of Eq. (14)), the
 k-th of a set of actions (exploration under the mask, Eq. (18), and greedy ties, D12), the
-update of Eq. (15), and a prefetch hint for a row read soon (CPython: a no-op, so the
-pure-Python twin runs the same code).
+update of Eq. (15), and prefetch hints for a row read soon and for the rows of the five
+successors of a point (CPython: no-ops, so the pure-Python twin runs the same code).
 
 Action sets are bits (bit a = action a; :data:`ALL_ACTIONS` without the mask). The helpers take
 Q and index scalars, never a slice Q[t, u, e] (an array view, whose reference counting costs more
@@ -122,6 +122,14 @@ def visit_dtype(alpha_tab: np.ndarray) -> np.dtype:
     the bytes of int32: fewer cache misses on the row the next update reads), else int32."""
     return np.dtype(np.uint16 if alpha_tab.shape[0] - 1 <= np.iinfo(np.uint16).max
                     else np.int32)
+
+
+@numba.njit(inline="always", **JIT)
+def prefetch_successors(Qf, uav_next, u, e, t, plane, line):
+    """Hint that the Q row (t, u', e) of one of the five points u' reached from u is read soon
+    (none of them depends on a Q value, so the prefetches run ahead of the greedy choice)."""
+    for a in range(N_ACTIONS):
+        prefetch_row(Qf, row_start(t, np.uint32(uav_next[u, a]), e, plane, line))
 
 
 def prefetch_row(arr, r):
