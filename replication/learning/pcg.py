@@ -10,8 +10,8 @@ times 2^-53, as numpy's ``pcg64_next_double`` computes it. The generator's 32-bi
 touched (a double never uses it). In CPython, :func:`uniform` is ``rng.random()`` itself, so the
 pure-Python twin of a kernel checks the inlined stream against numpy's.
 
-Only a ``PCG64`` bit generator has that state: :func:`check_generator` is the guard the chunk
-driver runs before every kernel call.
+Only a ``PCG64`` bit generator has that state: :func:`check_generator` is the guard that the
+chunk driver (:func:`replication.learning.train.drive`) runs before it calls a kernel.
 """
 
 from __future__ import annotations
