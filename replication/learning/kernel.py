@@ -13,8 +13,10 @@ reads the model as :class:`replication.model.mdp.Tables`, computes the reward wi
 (:func:`replication.learning.twin.python_twin`) that the equivalence tests run against it.
 ``# Alg. 1, l. n`` marks line n of the paper's Algorithm 1.
 
-Random numbers come only from the ``numpy.random.Generator`` passed in, one uniform double at a
-time (numba and CPython share its bit generator, so both twins draw the same stream):
+Random numbers come only from the ``numpy.random.Generator`` passed in (PCG64), one uniform double
+at a time, :func:`replication.learning.pcg.uniform`: the jitted kernels compute numpy's PCG64 step
+and double inline on the generator's own state, the twin calls ``Generator.random()`` (the
+same stream, which the twin tests check):
 
 * exploration, Eq. (18): one uniform ``x``; if ``x < ξ`` the action is the ``floor(n x / ξ)``-th
   of the n allowed actions (n = 5 without the mask: the paper's ``floor(5 x / ξ)``), else the
@@ -51,13 +53,18 @@ not learn).
 Point indices are unsigned inside the kernels (``np.uint32`` of the int32 tables): numba then
 indexes without the negative-index correction, which sat on every step's critical path. The
 eave's move digits are unsigned too (``np.uint64``): ``%`` and ``//`` then need no sign
-correction. With the visit-count step size, the bootstrap of each step prefetches the visit
-counts of the state entered, which the next step's update reads
-(:func:`replication.learning.qrow.prefetch_row`, a hint: no value changes). numba caches each
-kernel on disk and checks only this file's timestamp; the kernels also inline helpers of
-:mod:`replication.model` (the reward, the feasibility bits) and of
-:mod:`replication.learning.qrow` (the row statistics, the k-th action, the update), so the
-digest of those modules' source is part of every kernel's name (:func:`_tag`): editing them
+correction. The training kernel reads and updates Q and the visit counts (uint16 where the
+step-size table allows, :func:`replication.learning.qrow.visit_dtype`) through flat views, a row
+by its unsigned offset (:func:`replication.learning.qrow.row_start`). With the visit-count step
+size, the bootstrap of each step prefetches the visit counts of the state entered, which the
+next step's update reads (:func:`replication.learning.qrow.prefetch_row`, a hint: no value
+changes); with the slot index in the state and the paper's walk, also the Q rows of the five
+states the next bootstrap may read (the eave's next move is the next digit:
+:func:`replication.learning.qrow.prefetch_successors`). numba caches each kernel on disk and
+checks only this file's timestamp; the kernels also inline helpers of :mod:`replication.model`
+(the reward, the feasibility bits) and of :mod:`replication.learning.qrow` and
+:mod:`replication.learning.pcg` (the row statistics, the k-th action, the update, the draw), so
+the digest of those modules' source is part of every kernel's name (:func:`_tag`): editing them
 compiles anew instead of running a stale cached kernel.
 """
 
@@ -71,8 +78,10 @@ from typing import Callable, NamedTuple
 import numba
 import numpy as np
 
-from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row, q_update,
-                                       row_stats)
+from replication.learning.pcg import uniform
+from replication.learning.qrow import (ALL_ACTIONS, JIT, nth_action, prefetch_row,
+                                       prefetch_successors, q_update, row_start, row_stats,
+                                       row_stats_at)
 from replication.model.feasibility import action_bits, slack_bucket
 from replication.model.mdp import N_ACTIONS, Reward, Terms, reward
 
@@ -162,8 +171,8 @@ class Kernels(NamedTuple):
 def _inlined_source_digest() -> str:
     """Digest of the source files of the helpers the kernels inline from other modules."""
     h = hashlib.sha256()
-    for path in dict.fromkeys(inspect.getsourcefile(fn.py_func)
-                              for fn in (reward, action_bits, slack_bucket, row_stats)):
+    for path in dict.fromkeys(inspect.getsourcefile(getattr(fn, "py_func", fn))
+                              for fn in (reward, action_bits, slack_bucket, row_stats, uniform)):
         with open(path, "rb") as f:
             h.update(f.read())
     return h.hexdigest()[:10]
@@ -193,33 +202,43 @@ def _make_train(st: Structure):
     walk = st.eave_walk
     end_boot = st.end_bootstrap and not time_aware and not mask_boot
     levels, deadline = st.slack_levels, st.deadline
+    # a Q plane per slot waits on main memory: prefetch the rows the next bootstrap may read
+    ahead = walk == 0 and time_aware and not levels
 
     def train(Q, NV, tables, par, rng, xi, n_episodes, out):
         """Alg. 1: ``n_episodes`` episodes for the choices ``st``; returns ξ after the last
-        decay. Q (T, U, E, 5) and NV (visit counts, used by step-size mode 1) change in place;
+        decay. Q (T, U, E, 5) and NV (visit counts of Q's shape, used by step-size mode 1; C
+        order, as the flat views need) change in place;
         outputs go to rows 0..n_episodes-1 of the :class:`Episodes` ``out``."""
         uav_next, uav_off, eave_next = tables.uav_next, tables.uav_off, tables.eave_next
         secrecy, r_d, d_l, cum = tables.secrecy, tables.r_d, tables.d_l, tables.eave_cum
         steps, bits, landing, n_slots = (tables.steps_to_landing, tables.allowed_bits,
                                          tables.landing, tables.n_slots)
         w, gamma, alpha, alpha_tab = par.reward, par.gamma, par.alpha, par.alpha_tab
+        Qf, NVf = Q.reshape(Q.size), NV.reshape(NV.size)  # flat views (C order): rows by offset
+        line, plane = np.uint64(Q.shape[2] * N_ACTIONS), np.uint64(Q.size // Q.shape[0])  # u, t
         for ep in range(n_episodes):  # Alg. 1, l. 2
             u, e = np.uint32(tables.start), np.uint32(tables.eave_start)  # Alg. 1, l. 3
             sr = secrecy[u, e]
+            # the Q row of the first decision; every later decision's row is the one the
+            # previous step bootstrapped from (r_n)
+            t0 = slack_bucket(steps, u, n_slots - 1, levels) if levels else 0
+            r_q = r_n = row_start(t0, u, e if t0 >= 2 or not levels else np.uint32(0), plane,
+                                  line)
             sec_sum, ret, landed, landing_slot, n_dec, left_d = sr, 0.0, False, 0, 0, 0
             digits, move = np.uint64(0), np.uint64(0)
             failed = False  # deadline 1: the landing point went out of reach, the episode ended
             # row statistics of the state just entered, computed for the bootstrap; the next
             # greedy decision reuses them unless the update changed that very row
             cached, c_best, c_arg, c_count, c_ties = False, 0.0, 0, 0, 0
-            tail, tail_target, disc = (0, np.uint32(0), np.uint32(0), 0), 0.0, 1.0  # mode 1
+            tail, tail_target, disc = np.uint64(0), 0.0, 1.0  # mode 1: offset, target
             if record:
                 out.uav[ep, 0], out.eave[ep, 0], out.reward[ep, 0] = u, e, 0.0
                 out.secrecy_rate[ep, 0], out.action[ep, n_slots - 1] = sr, -1
             for s in range(n_slots - 1):  # Alg. 1, l. 4 (N - 1 decisions, D6)
                 if walk <= 1:
                     if left_d == 0:  # D13: ten eave moves per uniform draw
-                        digits = np.uint64(min(int(rng.random() * EAVE_BASE_POW),
+                        digits = np.uint64(min(int(uniform(rng) * EAVE_BASE_POW),
                                                EAVE_BASE_POW - 1))
                         left_d = EAVE_DIGITS
                     move = digits % _MOVES
@@ -227,14 +246,14 @@ def _make_train(st: Structure):
                     left_d -= 1
                     if walk == 1:  # the second eave's move (D36)
                         if left_d == 0:
-                            digits = np.uint64(min(int(rng.random() * EAVE_BASE_POW),
+                            digits = np.uint64(min(int(uniform(rng) * EAVE_BASE_POW),
                                                    EAVE_BASE_POW - 1))
                             left_d = EAVE_DIGITS
                         move = move * _MOVES + digits % _MOVES
                         digits //= _MOVES
                         left_d -= 1
                 else:  # D36: invert the model's cumulative move probabilities
-                    xe = rng.random()
+                    xe = uniform(rng)
                     row = u if walk == 3 else 0
                     move = np.uint64(0)
                     while xe >= cum[row, e, move]:
@@ -246,24 +265,22 @@ def _make_train(st: Structure):
                         disc *= gamma
                         tail_target += disc * w.w_sec * secrecy[u, e]
                 else:
-                    tq, left, eq = (s if time_aware else 0), n_slots - 2 - s, e
-                    if levels:  # the slack bucket is the row; slack <= 0 has one eave row
-                        tq = slack_bucket(steps, u, left + 1, levels)
-                        eq = e if tq >= 2 else np.uint32(0)
+                    left = n_slots - 2 - s
                     b = action_bits(steps, bits, u, left) if use_mask else ALL_ACTIONS
-                    x = rng.random()  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
+                    x = uniform(rng)  # Alg. 1, l. 5: the ξ-greedy action, Eq. (18)
                     if x < xi:
                         a = (nth_action(b, x / xi) if use_mask
                              else min(int(x / xi * N_ACTIONS), N_ACTIONS - 1))
                     else:
                         if not cached:
-                            c_best, c_arg, c_count, c_ties = row_stats(Q, tq, u, eq, b)
+                            c_best, c_arg, c_count, c_ties = row_stats_at(Qf, r_q, b)
                         # D12: one more uniform picks among tied greedy actions
-                        a = c_arg if c_count == 1 else nth_action(c_ties, rng.random())
-                    un = np.uint32(uav_next[u, a])  # Alg. 1, l. 6: next state, reward (17)
+                        a = c_arg if c_count == 1 else nth_action(c_ties, uniform(rng))
+                    ia = np.uint64(a)  # unsigned: no negative-index correction
+                    un = np.uint32(uav_next[u, ia])  # Alg. 1, l. 6: next state, reward (17)
                     en = np.uint32(eave_next[e, move])
                     r, landed = reward(secrecy, r_d, d_l, landing, n_slots, w, terms, gamma, u,
-                                       un, en, uav_off[u, a], s)
+                                       un, en, uav_off[u, ia], s)
                     cached = False
                     if deadline == 1 and not landed and steps[un] > left:
                         r -= par.penalty  # slack < 0: (9b) is lost, the episode ends
@@ -272,41 +289,45 @@ def _make_train(st: Structure):
                         r -= par.penalty  # (9b) missed at slot N
                     landing_slot = s + 2 if landed else 0  # D7: then s_L, no bootstrap
                     if landed and landing_mode == 1:
-                        tail, tail_target, disc = (tq, u, eq, a), r, 1.0
+                        tail, tail_target, disc = r_q + ia, r, 1.0
                     else:
                         target = r
                         if not (landed or failed) and (s < n_slots - 2 or end_boot):  # D11
                             # without mask_boot the bootstrap still skips off-plane moves: the
                             # deadline part of the mask is dropped (column 0 of the bits)
                             tn, enq = (s + 1 if time_aware else 0), en
-                            if levels:
+                            if levels:  # the slack bucket is the row; slack <= 0: one eave
                                 tn = slack_bucket(steps, un, left, levels)
                                 enq = en if tn >= 2 else np.uint32(0)
                             bn = ALL_ACTIONS
                             if use_mask:
                                 bn = (action_bits(steps, bits, un, left - 1) if mask_boot
                                       else bits[un, 0])
+                            r_n = row_start(tn, un, enq, plane, line)
                             if alpha_mode == 1:  # the next update's visit count
-                                prefetch_row(NV, tn, un, enq)
-                            c_best, c_arg, c_count, c_ties = row_stats(Q, tn, un, enq, bn)
+                                prefetch_row(NVf, r_n)
+                            if ahead and left_d > 0 and left > 1:  # the next bootstrap's row
+                                prefetch_successors(Qf, uav_next, un,
+                                                    np.uint32(eave_next[en, digits % _MOVES]),
+                                                    tn + 1, plane, line)
+                            c_best, c_arg, c_count, c_ties = row_stats_at(Qf, r_n, bn)
                             target = r + gamma * c_best
                             # with the deadline-free bootstrap the row is also the masked
                             # decision row whenever the deadline does not bind next slot
-                            cached = (tn != tq or un != u or enq != eq) and (
+                            cached = r_n != r_q and (
                                 mask_boot == use_mask or steps[un] + 2 - left <= 0)
-                        q_update(Q, NV, tq, u, eq, a, target, alpha, alpha_tab,
+                        q_update(Qf, NVf, r_q + ia, target, alpha, alpha_tab,
                                  alpha_mode)  # Alg. 1, l. 7: Eq. (15)
                     ret += r
                     n_dec += 1
-                    u, e = un, en  # Alg. 1, l. 8
+                    u, e, r_q = un, en, r_n  # Alg. 1, l. 8
                 sr = secrecy[u, e]
                 sec_sum += sr
                 if record:
                     out.uav[ep, s + 1], out.eave[ep, s + 1], out.action[ep, s] = u, e, a
                     out.reward[ep, s + 1], out.secrecy_rate[ep, s + 1] = r, sr
             if landed and landing_mode == 1:
-                q_update(Q, NV, tail[0], tail[1], tail[2], tail[3], tail_target, alpha,
-                         alpha_tab, alpha_mode)
+                q_update(Qf, NVf, tail, tail_target, alpha, alpha_tab, alpha_mode)
             out.xi[ep], out.episode_return[ep], out.avg_secrecy_rate[ep] = (
                 xi, ret, sec_sum / n_slots)  # Eq. (8)
             out.landed[ep] = landed if terms.terminal else u == landing
