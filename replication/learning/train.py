@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field, fields
 from typing import Callable, Iterable, NamedTuple
 
+import numba
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
@@ -125,15 +126,19 @@ class TrainResult:
     n_decisions: int
     evaluations: list = field(default_factory=list)
     kernel_cpu_s: float = 0.0
+    compile_s: float = 0.0  #: CPU-seconds compiling the kernel or loading it from numba's cache
 
 
 class Effort(NamedTuple):
-    """What one :func:`drive` call cost: kernel wall and CPU seconds, decisions, slots."""
+    """What one :func:`drive` call cost: kernel wall and CPU seconds, decisions, slots, and the
+    CPU-seconds spent compiling the kernel (or loading it from numba's cache) before the first
+    chunk, which the kernel seconds leave out."""
 
     kernel_s: float
     kernel_cpu_s: float
     n_decisions: int
     slots: int  #: simulated slot transitions, N - 1 per episode (hover slots included, D9)
+    compile_s: float = 0.0
 
 
 def drive(tables: Tables, structure: Structure, params: Params, state: TrainState, until: int, *,
@@ -158,8 +163,13 @@ def drive(tables: Tables, structure: Structure, params: Params, state: TrainStat
     pending = sorted(s for s in set(stops) if s > state.episode)
     buf = EpisodeChunk.allocate(max(1, min(chunk_episodes, until - state.episode)),
                                 tables.n_slots, structure.record)
-    wall = cpu = 0.0
+    wall = cpu = compile_s = 0.0
     n_decisions = slots = 0
+    if kernels is None and state.episode < until:  # compile (or load) before any chunk is timed
+        c0 = time.process_time()
+        train_fn.compile(tuple(numba.typeof(a) for a in (
+            state.q, visits, tables, params, state.rng, state.xi, 1, buf.kernel_out())))
+        compile_s = time.process_time() - c0
     while state.episode < until:
         n = min(len(buf), until - state.episode)
         if pending:
@@ -180,7 +190,7 @@ def drive(tables: Tables, structure: Structure, params: Params, state: TrainStat
             pending.pop(0)
             if on_stop is not None:
                 on_stop(state.episode)
-    return Effort(wall, cpu, n_decisions, slots)
+    return Effort(wall, cpu, n_decisions, slots, compile_s)
 
 
 def q_shape(cfg: RunConfig, tables: Tables) -> tuple[int, int, int, int]:
@@ -282,7 +292,7 @@ def train(cfg: RunConfig, *, chunk_episodes: int = 1000,
     return TrainResult(config=cfg, q=state.q, summary=summary,
                        wall_s=time.perf_counter() - t0, kernel_s=effort.kernel_s,
                        n_decisions=effort.n_decisions, evaluations=evaluations,
-                       kernel_cpu_s=effort.kernel_cpu_s)
+                       kernel_cpu_s=effort.kernel_cpu_s, compile_s=effort.compile_s)
 
 
 def run_chunk(cfg: RunConfig, tables: Tables, state: TrainState, n: int,
@@ -301,6 +311,15 @@ def variant_run(cfg: RunConfig, variant: Variant, episodes: int, seed: int,
                 progress: bool = False) -> TrainState:
     """Train ``variant`` for ``episodes`` from root seed ``seed`` (the training stream of
     :func:`seed_streams`), without per-slot arrays; returns the final state."""
+    return variant_run_measured(cfg, variant, episodes, seed, tables, chunk, on_chunk,
+                                progress)[0]
+
+
+def variant_run_measured(cfg: RunConfig, variant: Variant, episodes: int, seed: int,
+                         tables: Tables | None = None, chunk: int = 10_000,
+                         on_chunk: Callable[[EpisodeChunk, TrainState], None] | None = None,
+                         progress: bool = False) -> tuple[TrainState, Effort]:
+    """:func:`variant_run` and what its kernels cost (:class:`Effort`)."""
     tables = tables or build_tables(cfg)
     params = variant.params(cfg, episodes)
     q = variant.initial_q(cfg, tables)
@@ -316,9 +335,9 @@ def variant_run(cfg: RunConfig, variant: Variant, episodes: int, seed: int,
                 on_chunk(chunk, st)
             bar.update(len(chunk))
 
-        drive(tables, variant.structure(params), params, state, episodes, chunk_episodes=chunk,
-              on_chunk=chunk_done)
-    return state
+        effort = drive(tables, variant.structure(params), params, state, episodes,
+                       chunk_episodes=chunk, on_chunk=chunk_done)
+    return state, effort
 
 
 def train_variant(cfg: RunConfig, variant: Variant, episodes: int, seed: int,

@@ -1,11 +1,13 @@
 """The compute account: what a run of tasks simulated and where its time went.
 
 Inside a task, :func:`record_work` adds what the task measured of its own training kernels:
-``kernel_s`` (CPU-seconds inside the kernels) and ``slot_steps`` (slot transitions simulated,
-i.e. decisions). Where the learner reports its kernels' wall time (``train``, ``record_run``:
-their ``kernel_s``) it is turned into CPU-seconds with the call's CPU/wall ratio
-(:class:`cpu_of_call`); ``train_variant`` is its kernels' chunk loop, so its call's CPU time
-is the kernel time (it does not report its slot-steps). The runner adds each task's CPU-seconds and wall-seconds (measured around the
+``kernel_s`` (CPU-seconds inside the kernels), ``slot_steps`` (slot transitions simulated,
+i.e. decisions) and ``compile_s`` (CPU-seconds compiling the kernels or loading them from
+numba's cache, which the kernel seconds leave out: on a fresh clone every kernel is compiled
+once). Where the learner reports its kernels' wall time (``train``, ``record_run``: their
+``kernel_s``) it is turned into CPU-seconds with the call's CPU/wall ratio
+(:class:`cpu_of_call`); the chunk driver of ``train_variant`` reports its kernels' CPU-seconds
+(:func:`replication.learning.train.variant_run_measured`). The runner adds each task's CPU-seconds and wall-seconds (measured around the
 task in the process that ran it) and whether it was computed or taken from the cache, and
 :class:`Account` sums them per group (one group per experiment) for the closing lines of
 ``make figures``:
@@ -27,13 +29,16 @@ from dataclasses import dataclass, field
 _LOCAL = threading.local()
 
 
-def record_work(kernel_s: float = 0.0, slot_steps: int | None = None) -> None:
-    """Add ``kernel_s`` CPU-seconds inside training kernels and ``slot_steps`` simulated slot
-    transitions to the task running in this thread (a no-op outside a task)."""
+def record_work(kernel_s: float = 0.0, slot_steps: int | None = None,
+                compile_s: float = 0.0) -> None:
+    """Add ``kernel_s`` CPU-seconds inside training kernels, ``slot_steps`` simulated slot
+    transitions and ``compile_s`` CPU-seconds compiling (or loading) kernels to the task running
+    in this thread (a no-op outside a task)."""
     work = getattr(_LOCAL, "work", None)
     if work is None:
         return
     work["kernel_s"] += float(kernel_s)
+    work["compile_s"] += float(compile_s)
     if slot_steps is None:
         work["unreported"] += 1
     else:
@@ -72,7 +77,7 @@ class measured:
         self.clock = time.thread_time if thread else time.process_time
 
     def __enter__(self):
-        _LOCAL.work = {"kernel_s": 0.0, "slot_steps": 0, "unreported": 0}
+        _LOCAL.work = {"kernel_s": 0.0, "compile_s": 0.0, "slot_steps": 0, "unreported": 0}
         self.cpu0, self.wall0 = self.clock(), time.perf_counter()
         return self
 
@@ -129,6 +134,7 @@ class Group:
     failed: int = 0
     cpu_s: float = 0.0
     kernel_s: float = 0.0
+    compile_s: float = 0.0  #: CPU-seconds compiling or loading kernels (not in kernel_s)
     slot_steps: int = 0
     unreported: int = 0  #: training calls whose slot-steps the learner does not report
     start: float | None = None
@@ -164,6 +170,7 @@ class Account:
         self.timeline.append({"label": label, "group": name, "start": start, "end": end,
                               "cpu_s": (work or {}).get("cpu_s", 0.0),
                               "kernel_s": (work or {}).get("kernel_s", 0.0),
+                              "compile_s": (work or {}).get("compile_s", 0.0),
                               "failed": failed})
         g = self.group(name)
         if failed:
@@ -175,14 +182,15 @@ class Account:
         if work:
             g.cpu_s += work.get("cpu_s", 0.0)
             g.kernel_s += work.get("kernel_s", 0.0)
+            g.compile_s += work.get("compile_s", 0.0)
             g.slot_steps += work.get("slot_steps", 0)
             g.unreported += work.get("unreported", 0)
 
     def merge(self, other: "Account") -> None:
         for name, o in other.groups.items():
             g = self.group(name)
-            for f in ("computed", "cached", "failed", "cpu_s", "kernel_s", "slot_steps",
-                      "unreported"):
+            for f in ("computed", "cached", "failed", "cpu_s", "kernel_s", "compile_s",
+                      "slot_steps", "unreported"):
                 setattr(g, f, getattr(g, f) + getattr(o, f))
             if o.start is not None:
                 g.start = o.start if g.start is None else min(g.start, o.start)
@@ -203,8 +211,8 @@ class Account:
     def totals(self) -> Group:
         t = Group()
         for g in self.groups.values():
-            for f in ("computed", "cached", "failed", "cpu_s", "kernel_s", "slot_steps",
-                      "unreported"):
+            for f in ("computed", "cached", "failed", "cpu_s", "kernel_s", "compile_s",
+                      "slot_steps", "unreported"):
                 setattr(t, f, getattr(t, f) + getattr(g, f))
         return t
 
@@ -224,11 +232,14 @@ class Account:
                 part += f"; {g.span_s:.1f} s wall, {g.cpu_s:.1f} CPU-s"
                 if g.kernel_s:
                     part += f", kernels {g.kernel_s:.1f} CPU-s, {_steps(g)} slot-steps"
+                if g.compile_s >= 0.05:
+                    part += f", compiling kernels {g.compile_s:.1f} CPU-s"
             out.append(part)
         t = self.totals
         wall = self.wall_s if self.wall_s is not None else time.perf_counter() - self.started
         out.append(f"compute account: {_steps(t)} slot-steps simulated, kernels {t.kernel_s:.1f} "
-                   f"CPU-s, tasks {t.cpu_s:.1f} CPU-s, wall {wall:.1f} s on {self.cores} "
+                   f"CPU-s (compiling them {t.compile_s:.1f} CPU-s more), tasks {t.cpu_s:.1f} "
+                   f"CPU-s, wall {wall:.1f} s on {self.cores} "
                    f"cores, efficiency {self.efficiency:.2f} (kernel CPU-s / (cores x wall))")
         m = self.machine
         if m is not None and m.others_s is not None:

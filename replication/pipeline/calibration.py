@@ -21,7 +21,7 @@ def calibration_run(spec: dict) -> dict:
     cfg = RunConfig.from_dict(spec["config"])
     with cpu_of_call() as call:
         result = train(cfg, keep_summary=True)
-    record_work(call.kernel_cpu(result.kernel_s), slot_transitions(cfg))
+    record_work(call.kernel_cpu(result.kernel_s), slot_transitions(cfg), result.compile_s)
     return calibration.score(cfg, result)
 
 

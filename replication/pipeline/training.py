@@ -26,10 +26,10 @@ from replication.config import RunConfig
 from replication.data import load_config, run_info
 from replication.errors import DatasetError
 from replication.io.dataset.write import record_run
-from replication.learning.train import train_variant
+from replication.learning.train import variant_run_measured
 from replication.learning.variant import Variant
 from replication.model.mdp import Tables
-from replication.pipeline.account import cpu_of_call, kernel_clock, record_work
+from replication.pipeline.account import cpu_of_call, record_work
 from replication.pipeline.tasks import Task, task
 
 EXPERIMENTS = ("fig2", "fig3_fig4", "extensions")
@@ -75,19 +75,18 @@ def record(spec: dict, data: str) -> dict:
         out = record_run(cfg, mcap.parent, log_steps=spec["log_steps"],
                          eval_steps=spec["eval_steps"], force=True, rrd=spec["rrd"],
                          checkpoints=False)
-    record_work(call.kernel_cpu(out["kernel_s"]), slot_transitions(cfg))
+    record_work(call.kernel_cpu(out["kernel_s"]), slot_transitions(cfg), out["compile_s"])
     return {k: out[k] for k in RESULT_FIELDS if k in out}
 
 
 def train_variant_recorded(cfg: RunConfig, variant: Variant, episodes: int, seed: int,
                            tables: Tables | None = None):
-    """:func:`~replication.learning.train.train_variant`, its CPU-seconds recorded as kernel
-    time for the compute account (the call is the kernel's chunk loop) with the slot
-    transitions it simulated."""
-    t0 = kernel_clock()
-    q = train_variant(cfg, variant, episodes, seed, tables)
-    record_work(kernel_clock() - t0, slot_transitions(cfg, episodes))
-    return q
+    """:func:`~replication.learning.train.train_variant`, its kernels' CPU-seconds, the slot
+    transitions it simulated and the seconds compiling its kernel recorded for the compute
+    account."""
+    state, effort = variant_run_measured(cfg, variant, episodes, seed, tables)
+    record_work(effort.kernel_cpu_s, slot_transitions(cfg, episodes), effort.compile_s)
+    return state.q
 
 
 def slot_transitions(cfg: RunConfig, episodes: int | None = None) -> int:

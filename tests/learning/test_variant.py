@@ -14,7 +14,8 @@ from replication.errors import ConfigError
 from replication.learning.kernel import Kernels, compiled
 from replication.learning.qrow import visit_dtype
 from replication.learning.train import (EpisodeChunk, TrainState, drive, rollout, seed_streams,
-                                        train, train_variant, variant_run)
+                                        train, train_variant, variant_run,
+                                        variant_run_measured)
 from replication.learning.twin import python_twin
 from replication.learning.variant import (NO_SHIELD, PAPER, SOLVER, Variant, exact_outcome,
                                           greedy_policy)
@@ -278,3 +279,18 @@ def test_greedy_policy_is_numpys_masked_argmax(name, small_config):
     got = greedy_policy(q, variant, tables)
     assert got.dtype == np.int8
     np.testing.assert_array_equal(got, _numpy_greedy_policy(q, variant, tables))
+
+
+def test_drive_compiles_before_it_times_the_kernel(small_config):
+    """The kernel is compiled (or loaded from numba's cache) for exactly the argument types of
+    its calls before the first chunk is timed: the calls add no second specialisation, so no
+    compiling hides in the kernel seconds of the compute account. (A structure no other test
+    compiles: three slack levels.)"""
+    cfg = small_config(30)
+    tables = build_tables(cfg)
+    learner = NO_SHIELD.replace(slack_levels=3)
+    kernel = compiled(learner.structure(learner.params(cfg, 30))._replace(eave_walk=0)).train
+    assert len(kernel.overloads) == 0
+    state, effort = variant_run_measured(cfg, learner, 30, 0, tables, chunk=7)
+    assert len(kernel.overloads) == 1
+    assert effort.compile_s > 0 and effort.kernel_cpu_s > 0 and state.episode == 30

@@ -404,7 +404,9 @@ def test_the_account_sums_what_tasks_record():
     out = run([Task(work, {"k": k}, group="g") for k in (1, 2)], jobs=1, progress=False)
     g = out.account.groups["g"]
     assert (g.computed, g.kernel_s, g.slot_steps, g.unreported) == (2, 3.0, 30, 1)
-    assert any("compute account" in line for line in out.account.lines())
+    assert g.compile_s == 1.5  # compiling is counted apart from the kernels' seconds
+    assert any("compute account" in line and "(compiling them 1.5 CPU-s more)" in line
+               for line in out.account.lines())
     timeline = out.account.timeline_records()
     assert [r["group"] for r in timeline] == ["g", "g"]
     assert all(0 <= r["start"] <= r["end"] and r["cpu_s"] >= 0 for r in timeline)
@@ -412,6 +414,7 @@ def test_the_account_sums_what_tasks_record():
 
 @task("tests.work", "1")
 def work(spec):
-    record_work(float(spec["k"]), 10 * spec["k"] if spec["k"] == 1 else None)
+    record_work(float(spec["k"]), 10 * spec["k"] if spec["k"] == 1 else None,
+                compile_s=0.5 * spec["k"])
     record_work(0.0, 20) if spec["k"] == 2 else None
     return {}

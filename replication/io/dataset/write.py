@@ -178,7 +178,8 @@ def record_run(cfg: RunConfig, out_dir: str | Path, *, log_steps: str = "all",
     per segment): for a caller that never resumes and starts over with ``force``, as the tasks
     of ``make figures`` do; the dataset's bytes are the same either way.
     Returns :func:`replication.learning.train.final_metrics` plus ``steps``, ``wall_s``,
-    ``kernel_s``, ``encode_s`` / ``write_s`` (time encoding messages / in MCAP writes), ``path``
+    ``kernel_s``, ``compile_s`` (CPU-seconds compiling or loading the kernel, not in
+    ``kernel_s``), ``encode_s`` / ``write_s`` (time encoding messages / in MCAP writes), ``path``
     and ``rrd`` (path or None). With ``force``, a stale ``<run>.rrd`` of the replaced run is
     removed when no new one is written.
     """
@@ -247,7 +248,8 @@ def _finished_run(cfg, final: Path, part: Path, log_steps: str, eval_steps: str)
 
 def _result_of(final: Path, rrd_path: Path | None, t0) -> dict:
     result = run_info(final).get("result", {})
-    return {**result, "kernel_s": 0.0, "encode_s": 0.0, "write_s": 0.0, "path": str(final),
+    return {**result, "kernel_s": 0.0, "compile_s": 0.0, "encode_s": 0.0, "write_s": 0.0,
+            "path": str(final),
             "rrd": None if rrd_path is None else str(rrd_path),
             "wall_s": time.perf_counter() - t0}
 
@@ -328,7 +330,8 @@ def _train_and_write_raw(cfg, tables, log_steps, eval_steps, final: Path, part: 
         raise UserError(f"cannot move the finished dataset to {final} "
                         f"({exc.strerror or exc}); it is kept at {part_mcap}") from None
     shutil.rmtree(part, ignore_errors=True)
-    return {**metrics, "steps": steps, "kernel_s": result.kernel_s, "encode_s": rec.encode_s,
+    return {**metrics, "steps": steps, "kernel_s": result.kernel_s,
+            "compile_s": result.compile_s, "encode_s": rec.encode_s,
             "write_s": rec.write_s, "path": str(final), "rrd": None}
 
 
