@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from replication.cli import main
 from replication.config import RunConfig
 from replication.data import load_config
@@ -35,6 +37,7 @@ def cli(argv, capsys):
     return code, out, err
 
 
+@pytest.mark.slow  # the solver's table-walk kernel, which no other fast test compiles
 def test_compare_eave_model_rows(tmp_path, capsys):
     cfg = tmp_path / "small.toml"
     cfg.write_text(SMALL)

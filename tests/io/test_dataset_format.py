@@ -64,8 +64,9 @@ def _rows(n=6, seed=1):
         "slot": np.array([0, 2, 199, 300, 16384, 0][:n]),
         "steps": np.array([0, 1, 199, 128, 0, 65535][:n]),
         "with_steps": np.array([True, True, False, True, True, True][:n]),
-        "uav": rng.integers(0, N, (n, N)).astype(np.int16),
-        "eave": rng.integers(0, N, (n, N)).astype(np.int16),
+        # the dtypes of the kernel's arrays (EpisodeChunk, Rollouts), which the recorder encodes
+        "uav": rng.integers(0, N, (n, N)).astype(np.int32),
+        "eave": rng.integers(0, N, (n, N)).astype(np.int32),
         "action": rng.integers(-1, 5, (n, N)).astype(np.int8),
         "reward": rng.normal(0, 1000, (n, N)).astype(np.float32),
         "secrecy": rng.random((n, N)).astype(np.float32),

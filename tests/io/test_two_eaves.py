@@ -116,7 +116,8 @@ def test_second_eave_walks_as_d36_says(tmp_path, small_config, scenario):
     {"eave_model": "uniform"},
     {"eave_model": "lazy", "eave_stay_p": 0.3},
     {"eave_model": "drift", "eave_drift": "left", "eave_drift_bias": 0.4},
-    {"eave_model": "pursuit", "eave_pursuit_p": 0.5},
+    # slow: the only fast case of the pursuit walk's two-eave kernel (seconds to compile)
+    pytest.param({"eave_model": "pursuit", "eave_pursuit_p": 0.5}, marks=pytest.mark.slow),
 ])
 def test_every_model_writes_a_dataset_and_replays_it(tmp_path, small_config, scenario):
     """Each mobility model with two eaves: ``replication train`` writes a dataset whose config

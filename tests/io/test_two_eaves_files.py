@@ -98,6 +98,7 @@ def test_two_eave_codec_equals_protobuf(kind):
         assert buf[off[i]:off[i + 1]].tobytes() == ref.SerializeToString(), i
     ints, bits = np.zeros((2, 8), np.int64), np.zeros((2, 8), np.uint64)
     oi, of = np.zeros((7, 2, n), np.int32), np.zeros((2, 2, 4 * n), np.uint8)
+    buf = np.frombuffer(buf.tobytes(), np.uint8)  # read-only, as the file reader hands it over
     code, _ = codec.decode_rollouts(buf, off[:2], np.diff(off), np.arange(2), n, 2, True, ints,
                                     bits, np.zeros(2, bool), oi, of)
     assert code == 0

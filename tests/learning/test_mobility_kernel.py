@@ -57,7 +57,9 @@ def recorded(cfg, episodes=400, seed=3):
 @pytest.mark.parametrize("scenario", [
     {"eave_model": "lazy", "eave_stay_p": 0.5},
     {"eave_model": "drift", "eave_drift": "up", "eave_drift_bias": 0.5},
-    {"eave_model": "pursuit", "eave_pursuit_p": 0.5},
+    # slow: the pursuit walk's kernel (the table row of the UAV's point) is compiled by no
+    # other fast test; lazy and drift run the same table walk on row 0
+    pytest.param({"eave_model": "pursuit", "eave_pursuit_p": 0.5}, marks=pytest.mark.slow),
     {"eave_count": 2},
 ])
 def test_kernel_walks_as_the_table_says(scenario):
@@ -77,6 +79,7 @@ def test_kernel_walks_as_the_table_says(scenario):
     assert np.all(counts[expect == 0] == 0)  # never a move the model forbids
 
 
+@pytest.mark.slow  # the solver's two-eave kernel; the paper's is in tests/io/test_two_eaves.py
 def test_two_eave_learner_sees_both():
     cfg = RunConfig().replace(scenario={**SMALL, "eave_count": 2})
     tables = build_tables(cfg)

@@ -37,6 +37,21 @@ STRUCTURES = {
 }
 
 
+#: The training kernels ``make test-fast`` compiles, as (structure name, record): the paper's
+#: learner time-free and time-aware (recording and not), the solver's (the mask) and the
+#: shield-free learner's (slack axis, deadline penalty), which the training, dataset and
+#: comparison tests compile anyway. A case here that needs another kernel is ``slow`` (run by
+#: ``make test``): compiling one costs seconds in a fresh clone, where numba's cache is empty.
+FAST_KERNELS = {("paper", True), ("paper", False), ("paper-time-aware", True),
+                ("paper-time-aware", False), ("solver", False), ("no-shield", False)}
+BOTH_KERNELS = {n for n in STRUCTURES if {(n, True), (n, False)} <= FAST_KERNELS}
+
+
+def cases(names, fast):
+    """``names`` as parameters, those not in ``fast`` marked ``slow``."""
+    return [pytest.param(n, marks=() if n in fast else pytest.mark.slow) for n in names]
+
+
 def run(variant, cfg, n, record, python=False):
     """n episodes of ``variant`` on cfg's tables in one chunk: (state, chunk)."""
     tables = build_tables(cfg)
@@ -76,8 +91,10 @@ def test_paper_variant_is_the_paper_run(time_aware, small_config):
     assert np.array_equal(q, ref)
 
 
-@pytest.mark.parametrize("record", [True, False], ids=["record", "summary-only"])
-@pytest.mark.parametrize("name", list(STRUCTURES))
+@pytest.mark.parametrize("name, record", [
+    pytest.param(n, r, id=f"{n}-{'record' if r else 'summary-only'}",
+                 marks=() if (n, r) in FAST_KERNELS else pytest.mark.slow)
+    for n in STRUCTURES for r in (True, False)])
 def test_kernel_equals_python_twin(name, record, small_config):
     cfg = small_config(40, experiment={"seed": 3})
     variant = STRUCTURES[name]
@@ -87,13 +104,14 @@ def test_kernel_equals_python_twin(name, record, small_config):
     assert np.any(jit[0].q != q0) and jit[1].n_decisions.sum() > 0  # the case did something
 
 
-@pytest.mark.parametrize("name", list(STRUCTURES))
+@pytest.mark.parametrize("name", cases(STRUCTURES, BOTH_KERNELS))
 def test_recording_changes_no_value(name, small_config):
     cfg = small_config(300, experiment={"seed": 8})
     assert_same_run(run(STRUCTURES[name], cfg, 300, True), run(STRUCTURES[name], cfg, 300, False),
                     per_slot=False)
 
 
+@pytest.mark.slow  # each case compiles a kernel with every reward term, needed by no fast test
 @pytest.mark.parametrize("name", ["solver", "hover-tail", "shaping"])
 def test_kernel_specialisation_changes_no_value(name, small_config):
     """The kernel compiled for a learner's structure skips reward terms of weight 0; the kernel
@@ -117,8 +135,10 @@ def test_kernel_specialisation_changes_no_value(name, small_config):
     assert out[0].visits.tobytes() == out[1].visits.tobytes() and out[0].xi == out[1].xi
 
 
-@pytest.mark.parametrize("name", ["solver", "not-terminal", "paper-time-aware", "no-shield",
-                                  "slack-mask-hover-tail"])
+# fast: the rollout kernel of the slot axis, of the mask (solver) and of the slack axis (no-shield)
+@pytest.mark.parametrize("name", cases(["solver", "not-terminal", "paper-time-aware",
+                                        "no-shield", "slack-mask-hover-tail"],
+                                       {"solver", "paper-time-aware", "no-shield"}))
 def test_rollouts_equal_python_twin_and_policy_evaluation(name, small_config):
     """The rollout kernel of a variant equals its twin, and (a terminal landing) the rollout of
     the variant's greedy policy table."""
