@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import inspect
 import json
 import math
@@ -327,8 +328,10 @@ def save_config(cfg: RunConfig, path: str | Path) -> None:
         p.write_text(cfg.to_json() + "\n")
 
 
+@functools.lru_cache(maxsize=None)
 def field_docs(cls) -> dict[str, str]:
-    """The docstring written under each field of a config dataclass (for CLI help)."""
+    """The docstring written under each field of a config dataclass (for CLI help); parsed from
+    the source once per class (every ``replication`` command builds its parser anew)."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body
     docs = {}

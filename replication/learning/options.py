@@ -22,6 +22,7 @@ A Q-table that holds NaN or inf anyway is never scored (:func:`check_scoreable`)
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from typing import Annotated, Any, Literal
@@ -59,6 +60,7 @@ def _config_type(key: str) -> Any:
     return typing.get_type_hints(section, include_extras=True)[fld]
 
 
+@functools.lru_cache(maxsize=None)
 def _types(cls: type) -> dict[str, Any]:
     hints = typing.get_type_hints(cls)
     out = {}
