@@ -143,17 +143,19 @@ def encode_rollouts(key1, key2_int, key2_bits, key2_double, ret_bits, avg_bits, 
         if steps[i] != 0:
             pos = _put_varint(buf, pos, (7 << 3) | WT_VARINT)
             pos = _put_varint(buf, pos, steps[i])
+        # the field numbers as int64 values, not literal constants: numba would compile each
+        # helper once per literal argument, i.e. once per field
         if with_steps[i] and n_slots > 0:
-            pos = _put_packed_sint32(buf, pos, 8, uav[i], uav_xm, n_slots)
-            pos = _put_packed_sint32(buf, pos, 9, uav[i], uav_ym, n_slots)
-            pos = _put_packed_sint32(buf, pos, 10, eave[i], eave_xm, n_slots)
-            pos = _put_packed_sint32(buf, pos, 11, eave[i], eave_ym, n_slots)
-            pos = _put_packed_sint32(buf, pos, 12, action[i], empty, n_slots)
-            pos = _put_packed_float(buf, pos, 13, reward_bytes[i], n_slots)
-            pos = _put_packed_float(buf, pos, 14, secrecy_bytes[i], n_slots)
+            pos = _put_packed_sint32(buf, pos, np.int64(8), uav[i], uav_xm, n_slots)
+            pos = _put_packed_sint32(buf, pos, np.int64(9), uav[i], uav_ym, n_slots)
+            pos = _put_packed_sint32(buf, pos, np.int64(10), eave[i], eave_xm, n_slots)
+            pos = _put_packed_sint32(buf, pos, np.int64(11), eave[i], eave_ym, n_slots)
+            pos = _put_packed_sint32(buf, pos, np.int64(12), action[i], empty, n_slots)
+            pos = _put_packed_float(buf, pos, np.int64(13), reward_bytes[i], n_slots)
+            pos = _put_packed_float(buf, pos, np.int64(14), secrecy_bytes[i], n_slots)
             if two_eaves:
-                pos = _put_packed_sint32(buf, pos, 15, eave[i], eave2_xm, n_slots)
-                pos = _put_packed_sint32(buf, pos, 16, eave[i], eave2_ym, n_slots)
+                pos = _put_packed_sint32(buf, pos, np.int64(15), eave[i], eave2_xm, n_slots)
+                pos = _put_packed_sint32(buf, pos, np.int64(16), eave[i], eave2_ym, n_slots)
         if framed:
             _put_message_header(buf, offsets[i], pos - offsets[i] - 9, channel_id, sequence[i],
                                 log_time[i])
