@@ -31,10 +31,11 @@ test-fast: $(STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q -m "not slow and not subprocess and not cluster" --hypothesis-profile=fast
 
-# QUICK=1: a small run into data/quick and paper/quick; SCHEDULER=tcp://HOST:PORT: on a Dask cluster
+# QUICK=1: a small run into data/quick and paper/quick; SCHEDULER=tcp://HOST:PORT: on a Dask cluster;
+# TIMELINE=FILE: one JSON line per task run (start, end, CPU, kernel and compile seconds)
 FIGURES_FOLDERS = $(if $(QUICK),--quick --data data/quick --out paper/quick,--data data --out paper --readme README.md)
 figures: $(STAMP)
-	$(BIN)/replication figures $(FIGURES_FOLDERS) --notebooks notebooks --deviations paper/deviations.md $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+	$(BIN)/replication figures $(FIGURES_FOLDERS) --notebooks notebooks --deviations paper/deviations.md $(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(if $(TIMELINE),--timeline $(TIMELINE))
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_training.py
