@@ -22,7 +22,9 @@ Fixtures (request them by name; nothing here is imported by the test modules):
 
 Markers (registered in pyproject.toml; ``make test-fast`` deselects all three, ``make test``
 runs everything): ``slow`` (long in-process runs: the QUICK pipeline, paper-scale training,
-seconds-long cases whose code a faster case also runs), ``subprocess`` (starts a fresh
+seconds-long cases whose code a faster case also runs; and cases that compile a learner
+kernel no fast test needs, seconds each in a fresh clone: the fast suite keeps one case per
+kernel family), ``subprocess`` (starts a fresh
 interpreter: a CLI process, a crash-isolated reader, the web viewer, a local process pool),
 ``cluster`` (starts a Dask LocalCluster). A test that uses ``quick_run`` is marked
 ``slow``, one that uses ``fresh_python`` ``subprocess``, and one that uses a fixture named
