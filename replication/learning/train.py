@@ -157,7 +157,10 @@ def drive(tables: Tables, structure: Structure, params: Params, state: TrainStat
     structure = structure._replace(eave_walk=eave_walk(tables))  # the model's walk (D36)
     check_generator(state.rng)
     train_fn = (kernels or compiled(structure)).train
-    visits = state.visits if state.visits is not None else np.zeros((1, 1, 1, 1), np.int32)
+    # without counts (constant α) a placeholder of the dtype variant_run allocates: one kernel
+    # specialisation for both callers
+    visits = (state.visits if state.visits is not None
+              else np.zeros((1, 1, 1, 1), visit_dtype(params.alpha_tab)))
     if not (state.q.flags.c_contiguous and visits.flags.c_contiguous):
         raise ValueError("Q and the visit counts must be C-contiguous (the kernels' flat views)")
     pending = sorted(s for s in set(stops) if s > state.episode)

@@ -54,11 +54,12 @@ def cases(names, fast):
     return [pytest.param(n, marks=() if n in fast else pytest.mark.slow) for n in names]
 
 
-def run(variant, cfg, n, record, python=False, visits=np.int32):
-    """n episodes of ``variant`` on cfg's tables in one chunk, visit counts of dtype ``visits``:
-    (state, chunk)."""
+def run(variant, cfg, n, record, python=False, visits=None):
+    """n episodes of ``variant`` on cfg's tables in one chunk, visit counts of dtype ``visits``
+    (default: variant_run's, :func:`replication.learning.qrow.visit_dtype`): (state, chunk)."""
     tables = build_tables(cfg)
     params = variant.params(cfg, n)
+    visits = visit_dtype(params.alpha_tab) if visits is None else visits
     st = variant.structure(params, record)
     k = compiled(st)
     kernels = Kernels(python_twin(k.train), python_twin(k.rollouts)) if python else None
@@ -115,7 +116,8 @@ def test_visit_count_dtype_changes_no_value(name, small_config):
     variant = STRUCTURES[name]
     dtype = visit_dtype(variant.params(cfg, 300).alpha_tab)
     assert dtype == np.uint16
-    narrow, wide = run(variant, cfg, 300, False, visits=dtype), run(variant, cfg, 300, False)
+    narrow, wide = (run(variant, cfg, 300, False, visits=dtype),
+                    run(variant, cfg, 300, False, visits=np.int32))
     assert narrow[0].visits.max() > 1
     np.testing.assert_array_equal(narrow[0].visits, wide[0].visits)
     narrow[0].visits = wide[0].visits
