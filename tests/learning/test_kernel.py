@@ -9,6 +9,7 @@ import pytest
 
 from replication.config import RunConfig
 from replication.learning.kernel import Kernels, Params, compiled
+from replication.learning.qrow import visit_dtype
 from replication.learning.train import (EpisodeChunk, evaluation_paths, initial_state,
                                         paper_learner, rollout, run_chunk, train)
 from replication.learning.twin import python_twin
@@ -65,8 +66,8 @@ def run_line(python, w, q, xi=0.0, seed=0, **params):
     st = PAPER.replace(time_aware=q.shape[0] > 1).structure(par, record=True)
     fn = python_twin(compiled(st).train) if python else compiled(st).train
     buf = EpisodeChunk.allocate(1, w.n_slots)
-    xi_out = fn(q, np.zeros((1, 1, 1, 1), np.int32), w, par, np.random.default_rng(seed), xi, 1,
-                buf.kernel_out())
+    nv = np.zeros((1, 1, 1, 1), visit_dtype(par.alpha_tab))  # drive's placeholder
+    xi_out = fn(q, nv, w, par, np.random.default_rng(seed), xi, 1, buf.kernel_out())
     return xi_out, buf
 
 
@@ -202,7 +203,7 @@ def test_tie_breaking_uniform_d12():
     rng = np.random.default_rng(5)
     par = line_params(xi_step=0.0)
     fn = compiled(PAPER.structure(par, record=True)).train
-    nv = np.zeros((1, 1, 1, 1), np.int32)
+    nv = np.zeros((1, 1, 1, 1), visit_dtype(par.alpha_tab))  # drive's placeholder
     for _ in range(4000):
         buf = EpisodeChunk.allocate(1, 2)
         fn(np.zeros((1, 3, 1, 5)), nv, w, par, rng, 0.0, 1, buf.kernel_out())
