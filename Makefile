@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed-stamp
 help:
 	@echo "make figures    - run the paper's experiments (full scale; QUICK=1 for a small run; SCHEDULER=tcp://HOST:PORT on a Dask cluster), execute the notebooks, write paper/"
 	@echo "make test       - run the test suite"
-	@echo "make test-fast  - the inner loop: no pipeline, subprocess, Dask tests, one case per kernel (~41 s; ~100 s in a fresh clone, numba compiling)"
+	@echo "make test-fast  - the inner loop: no pipeline, subprocess, Dask tests, one case per kernel (~45 s; ~110 s in a fresh clone, numba compiling)"
 	@echo "make bench      - run the benchmarks under benchmarks/"
 	@echo "make setup      - only build the virtual environment (from requirements.lock)"
 	@echo "make lock       - re-resolve requirements.lock from pyproject.toml (newest allowed versions)"
