@@ -94,14 +94,19 @@ class EpisodeChunk:
         return EpisodeChunk(**{k: (v[:n] if isinstance(v, np.ndarray) else v)
                                for k, v in kw.items()})
 
-    def summary(self) -> pd.DataFrame:
-        return pd.DataFrame({
-            "episode": np.arange(self.first_episode, self.first_episode + len(self)),
-            "xi": self.xi, "episode_return": self.episode_return,
-            "avg_secrecy_rate": self.avg_secrecy_rate, "landed": self.landed,
+    def summary_arrays(self) -> dict[str, np.ndarray]:
+        """The columns of :meth:`summary` (:data:`SUMMARY_FIELDS`), as copies."""
+        return {
+            "episode": np.arange(self.first_episode, self.first_episode + len(self),
+                                 dtype=np.int64),
+            "xi": self.xi.copy(), "episode_return": self.episode_return.copy(),
+            "avg_secrecy_rate": self.avg_secrecy_rate.copy(), "landed": self.landed.copy(),
             "landing_slot": self.landing_slot.astype(np.int64),
             "steps": self.n_decisions.astype(np.int64),
-        })
+        }
+
+    def summary(self) -> pd.DataFrame:
+        return pd.DataFrame(self.summary_arrays())
 
 
 @dataclass
@@ -275,8 +280,8 @@ def train(cfg: RunConfig, *, chunk_episodes: int = 1000,
                disable=not progress)
 
     def chunk_done(chunk: EpisodeChunk, st: TrainState) -> None:
-        if keep_summary:
-            summaries.append(chunk.summary())
+        if keep_summary:  # copies: the chunk's arrays are reused by the next chunk
+            summaries.append(chunk.summary_arrays())
         if on_chunk is not None:
             on_chunk(chunk, st)
         bar.update(len(chunk))
@@ -290,7 +295,8 @@ def train(cfg: RunConfig, *, chunk_episodes: int = 1000,
     with bar:
         effort = drive(tables, structure, params, state, total, chunk_episodes=chunk_episodes,
                        stops=stops, on_chunk=chunk_done, on_stop=evaluate)
-    summary = pd.concat(summaries, ignore_index=True) if summaries else pd.DataFrame(
+    summary = pd.DataFrame({k: np.concatenate([part[k] for part in summaries])
+                            for k in SUMMARY_FIELDS}) if summaries else pd.DataFrame(
         columns=list(SUMMARY_FIELDS))
     return TrainResult(config=cfg, q=state.q, summary=summary,
                        wall_s=time.perf_counter() - t0, kernel_s=effort.kernel_s,

@@ -638,3 +638,15 @@ def test_kernel_names_carry_the_digest_of_the_inlined_model_source():
     assert kern._INLINED == h.hexdigest()[:10]
     st = PAPER.structure(PAPER.params(RunConfig(), 10))
     assert kern._tag(st).endswith("_" + h.hexdigest()[:10])
+
+
+def test_train_summary_is_every_chunks_summary(small_config):
+    """train()'s summary: the chunks' summaries one after the other (its columns are copied per
+    chunk, then joined once), with their dtypes and a fresh index."""
+    import pandas as pd
+    from replication.learning.train import train
+    cfg = small_config(2_500, experiment={"eval_every": 0})
+    chunks = []
+    res = train(cfg, chunk_episodes=700, on_chunk=lambda c, _: chunks.append(c.summary()))
+    pd.testing.assert_frame_equal(res.summary, pd.concat(chunks, ignore_index=True))
+    assert list(res.summary["episode"]) == list(range(2_500))
