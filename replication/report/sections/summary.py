@@ -1,4 +1,5 @@
-"""The summary: each claim's verdict, the rule branch that decided it and its measured
+"""The summary: a table of each claim's primary verdict and its verdicts over the declared
+readings, then each claim's verdict with the rule branch that decided it and its measured
 explanation, then the exact distance from the optimum and what it takes to solve problem (9).
 
 The block between :data:`SUMMARY_BEGIN` and :data:`SUMMARY_END` is also the README's summary
@@ -13,6 +14,7 @@ import pandas as pd
 
 from replication import experiments
 from replication.analysis import adaptation, evidence, metrics, runs
+from replication.analysis.multiverse import ROBUST_SHARE
 from replication.analysis.runs import Context
 from replication.report import claims, inputs
 from replication.report.markdown import compare_word, num, percent
@@ -151,9 +153,23 @@ def _explain_c4(ctx, claim) -> str:
     return "Exact evaluation of each seed's final greedy policy: " + "; ".join(parts) + "."
 
 
+def verdict_table(decided) -> list[str]:
+    """One row per claim: the primary verdict and how its declared readings (D39) decide."""
+    lines = ["| claim | where | primary verdict | over the declared readings: reproduced / "
+             "partly / not reproduced / unresolved | agree with the primary (robust: "
+             f"≥ {ROBUST_SHARE:.0%}) |", "|---|---|---|---|---|"]
+    for c in decided:
+        s = c.spread
+        share = s.agree / s.n if s.n else 0.0
+        lines.append(f"| {c.id} | {c.figure} | **{c.verdict}** | {s.reproduced} / {s.partly} / "
+                     f"{s.not_reproduced} / {s.unresolved} of {s.n} | {s.agree} of {s.n} "
+                     f"({share:.0%}): {'robust' if s.robust else 'not robust'} |")
+    return lines
+
+
 def summary_markdown(ctx: Context) -> str:
-    """The summary bullets (also written into the README)."""
-    lines = []
+    """The verdict table and the summary bullets (also written into the README)."""
+    lines = verdict_table(inputs.decided_claims(ctx)) + [""]
     for c in inputs.decided_claims(ctx):
         why = explain(ctx, c)
         lines.append(f"- **{c.id} ({c.figure}) — {c.verdict}** (primary reading; "
