@@ -40,8 +40,13 @@ class Spread:
             out += f", unresolved in {self.unresolved}"
         return out
 
+    @property
+    def share(self) -> float:
+        """The share of the readings that agree with the primary verdict."""
+        return self.agree / self.n if self.n else 0.0
+
     def robustness(self) -> str:
-        share = self.agree / self.n if self.n else 0.0
+        share = self.share
         if self.robust:
             return (f"robust over its declared readings: {self.agree} of {self.n} readings ({share:.0%}) agree with the "
                     f"primary verdict (≥ {ROBUST_SHARE:.0%} required)")

@@ -125,6 +125,11 @@ class MachineShare:
         return None if self.busy is None else max(0.0, self.busy - self.own)
 
 
+#: the fields of :class:`Group` that add up over tasks and groups
+_SUMMED = ("computed", "cached", "failed", "cpu_s", "kernel_s", "compile_s", "slot_steps",
+           "unreported")
+
+
 @dataclass
 class Group:
     """The account of one group of tasks (an experiment, or a driver step)."""
@@ -139,6 +144,11 @@ class Group:
     unreported: int = 0  #: training calls whose slot-steps the learner does not report
     start: float | None = None
     end: float | None = None
+
+    def absorb(self, other: "Group") -> None:
+        """Add ``other``'s counts and seconds to this group's (the span is left alone)."""
+        for f in _SUMMED:
+            setattr(self, f, getattr(self, f) + getattr(other, f))
 
     @property
     def span_s(self) -> float:
@@ -189,9 +199,7 @@ class Account:
     def merge(self, other: "Account") -> None:
         for name, o in other.groups.items():
             g = self.group(name)
-            for f in ("computed", "cached", "failed", "cpu_s", "kernel_s", "compile_s",
-                      "slot_steps", "unreported"):
-                setattr(g, f, getattr(g, f) + getattr(o, f))
+            g.absorb(o)
             if o.start is not None:
                 g.start = o.start if g.start is None else min(g.start, o.start)
                 g.end = o.end if g.end is None else max(g.end, o.end)
@@ -211,9 +219,7 @@ class Account:
     def totals(self) -> Group:
         t = Group()
         for g in self.groups.values():
-            for f in ("computed", "cached", "failed", "cpu_s", "kernel_s", "compile_s",
-                      "slot_steps", "unreported"):
-                setattr(t, f, getattr(t, f) + getattr(g, f))
+            t.absorb(g)
         return t
 
     @property

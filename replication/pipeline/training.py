@@ -85,16 +85,14 @@ def train_variant_recorded(cfg: RunConfig, variant: Variant, episodes: int, seed
     transitions it simulated and the seconds compiling its kernel recorded for the compute
     account."""
     state, effort = variant_run_measured(cfg, variant, episodes, seed, tables)
-    record_work(effort.kernel_cpu_s, slot_transitions(cfg, episodes), effort.compile_s)
+    record_work(effort.kernel_cpu_s, effort.slots, effort.compile_s)
     return state.q
 
 
-def slot_transitions(cfg: RunConfig, episodes: int | None = None) -> int:
-    """Slot transitions a training run of ``episodes`` (default: the config's) simulates: N - 1
-    per episode, hover slots included (D9), as :func:`~replication.learning.train.drive`
-    counts them."""
-    episodes = cfg.learning.episodes if episodes is None else episodes
-    return int(episodes) * (cfg.scenario.n_slots - 1)
+def slot_transitions(cfg: RunConfig) -> int:
+    """Slot transitions a training run of ``cfg`` simulates: N - 1 per episode, hover slots
+    included (D9), as :func:`~replication.learning.train.drive` counts them."""
+    return int(cfg.learning.episodes) * (cfg.scenario.n_slots - 1)
 
 
 def run_spec(run: experiments.RunSpec) -> dict:

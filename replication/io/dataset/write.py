@@ -270,7 +270,7 @@ def _finish_recording(cfg, final: Path, rrd_path: Path, rrd_every, t0) -> dict:
 
 
 def _train_and_write(cfg, tables, log_steps, eval_steps, final: Path, part: Path, force: bool,
-                     resume: bool, progress: bool, checkpoints: bool = True) -> dict:
+                     resume: bool, progress: bool, checkpoints: bool) -> dict:
     try:
         return _train_and_write_raw(cfg, tables, log_steps, eval_steps, final, part, force,
                                     resume, progress, checkpoints)
@@ -282,7 +282,7 @@ def _train_and_write(cfg, tables, log_steps, eval_steps, final: Path, part: Path
 
 def _train_and_write_raw(cfg, tables, log_steps, eval_steps, final: Path, part: Path,
                          force: bool, resume: bool, progress: bool,
-                         checkpoints: bool = True) -> dict:
+                         checkpoints: bool) -> dict:
     seg = segment_episodes(cfg, tables)
     ck = None
     part_mcap = part / final.name

@@ -160,10 +160,9 @@ def verdict_table(decided) -> list[str]:
              f"≥ {ROBUST_SHARE:.0%}) |", "|---|---|---|---|---|"]
     for c in decided:
         s = c.spread
-        share = s.agree / s.n if s.n else 0.0
         lines.append(f"| {c.id} | {c.figure} | **{c.verdict}** | {s.reproduced} / {s.partly} / "
                      f"{s.not_reproduced} / {s.unresolved} of {s.n} | {s.agree} of {s.n} "
-                     f"({share:.0%}): {'robust' if s.robust else 'not robust'} |")
+                     f"({s.share:.0%}): {'robust' if s.robust else 'not robust'} |")
     return lines
 
 
